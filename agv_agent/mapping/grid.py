@@ -1,0 +1,49 @@
+"""The 2D map the planner reads: an occupancy grid and its obstacle distance field.
+
+Both the prior map (floor plan) and the camera map end here, so the planner sees one type.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass
+class DistanceField:
+    """Distance [m] from each cell centre to the nearest occupied cell (or outside the bounds).
+
+    origin: world (x, y) of the lower-left corner of cell (0, 0); rows are y, columns are x.
+    `dist` is float32 (H, W). Queries outside the grid return 0 (outside is solid).
+    """
+
+    origin: tuple[float, float]
+    resolution: float
+    dist: np.ndarray
+    occupied: np.ndarray  # bool (H, W): the occupancy the field was built from
+
+    @classmethod
+    def from_occupancy(cls, occupied: np.ndarray, origin, resolution: float) -> "DistanceField":
+        occ = np.asarray(occupied, dtype=bool)
+        # distanceTransform measures to the nearest zero pixel, so obstacles are 0, free is 1.
+        # The border is padded solid so that the world's bounds count as obstacles.
+        free = np.pad(~occ, 1, constant_values=False).astype(np.uint8)
+        d = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+        return cls(tuple(map(float, origin)), float(resolution),
+                   (d * resolution).astype(np.float32), occ)
+
+    def cell_of(self, x, y):
+        """World coordinates -> integer (row, col) indices (may fall outside the grid)."""
+        col = np.floor((np.asarray(x) - self.origin[0]) / self.resolution).astype(np.int64)
+        row = np.floor((np.asarray(y) - self.origin[1]) / self.resolution).astype(np.int64)
+        return row, col
+
+    def distance_at(self, x, y) -> np.ndarray:
+        """Nearest-cell lookup of the obstacle distance at world points (any shape)."""
+        row, col = self.cell_of(x, y)
+        h, w = self.dist.shape
+        inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+        out = np.zeros(np.shape(row), dtype=np.float32)
+        out[inside] = self.dist[row[inside], col[inside]]
+        return out

@@ -1,0 +1,62 @@
+"""The planner's inputs and outputs: small dataclasses, so a critic test is three lines."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from agv_agent.mapping.grid import DistanceField
+
+# Modes an AGV reports in its state message (DESIGN §3, issue 3).
+DRIVING, YIELDING, RETREATING, ARRIVED, STOPPED = (
+    "driving", "yielding", "retreating", "arrived", "stopped")
+MODES = (DRIVING, YIELDING, RETREATING, ARRIVED, STOPPED)
+
+
+@dataclass(frozen=True)
+class NeighbourState:
+    """What this AGV knows of another one, from that AGV's last received state message."""
+
+    id: str
+    pose: tuple[float, float, float]          # x, y, theta (its own estimate)
+    v: float
+    w: float
+    vd: tuple[float, float, float, float]     # V_d: v_lo, v_hi, w_lo, w_hi (eq 10)
+    radius: float
+    priority: int
+    mode: str
+    goal: tuple[float, float]
+    age_s: float = 0.0                        # how old this information is now [s]
+
+
+@dataclass
+class PlanContext:
+    """Everything one planning cycle needs. Built by the runtime; no sessions, no I/O."""
+
+    pose: np.ndarray                          # (3,) x, y, theta
+    v: float                                  # current linear velocity
+    w: float                                  # current angular velocity
+    goal: np.ndarray                          # (2,)
+    field: DistanceField                      # obstacle distance field of this AGV's map
+    t: float = 0.0                            # sim time [s]
+    dt: float = 0.1                           # control period [s]
+    agent_id: str = ""
+    priority: int = 0
+    neighbours: list[NeighbourState] = field(default_factory=list)
+    comm_range: float = 6.0                   # r_c [m]
+    sense_range: float = 2.5                  # r_s [m] (the camera range)
+    want_scores: bool = False                 # fill Plan.scores (for the `plan` topic)
+
+
+@dataclass
+class Plan:
+    v: float
+    w: float
+    trajectory: np.ndarray                    # (steps, 3) poses of the chosen sample
+    mode: str = DRIVING
+    vd: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)   # own V_d, published
+    n_samples: int = 0
+    n_admissible: int = 0
+    rejected: dict[str, int] = field(default_factory=dict)   # constraint name -> samples cut
+    scores: dict[str, np.ndarray] | None = None              # critic name -> raw per sample
+    samples: np.ndarray | None = None                        # (S, 2) (v, w), with scores

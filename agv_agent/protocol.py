@@ -1,0 +1,381 @@
+"""The wire protocol: every key expression and every message schema, in one place (DESIGN §3).
+
+Both the world and the agents import this module; no other module builds a key string by hand.
+Payloads are msgpack maps that carry the schema version under "v". `decode` never raises on bad
+input: a payload that fails validation (not msgpack, wrong type, missing field, NaN/inf,
+out-of-range, oversized) is dropped, counted in a `DropCounter`, and `None` is returned.
+"""
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+
+import msgpack
+
+SCHEMA_VERSION = 1
+DEFAULT_NS = "agv"
+MAX_PAYLOAD = 4 * 1024 * 1024          # bytes; a sense frame is ~10 kB, anything huge is hostile
+_MAX_ID_LEN = 64
+MODES = ("driving", "yielding", "retreating", "arrived", "stopped")
+FAULT_KINDS = ("blackout", "drop", "loss", "delay", "partition", "kill_agent", "kill_world",
+               "clear")
+
+
+class ProtocolError(ValueError):
+    """A message does not match its schema. Only raised by `validate`/`encode`."""
+
+
+# --------------------------------------------------------------------------------------------
+# Key expressions
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Keys:
+    """Key expressions of one fleet namespace (`--ns`, default `agv`)."""
+
+    ns: str = DEFAULT_NS
+
+    def sense(self, agent: str) -> str:
+        return f"{self.ns}/sim/{agent}/sense"
+
+    def cmd(self, agent: str) -> str:
+        return f"{self.ns}/sim/{agent}/cmd"
+
+    def config(self, agent: str) -> str:
+        return f"{self.ns}/sim/{agent}/config"
+
+    def state(self, agent: str) -> str:
+        return f"{self.ns}/fleet/{agent}/state"
+
+    def plan(self, agent: str) -> str:
+        return f"{self.ns}/fleet/{agent}/plan"
+
+    def stats(self, agent: str) -> str:
+        return f"{self.ns}/fleet/{agent}/stats"
+
+    def alive(self, name: str) -> str:
+        return f"{self.ns}/alive/{name}"
+
+    @property
+    def links(self) -> str:
+        return f"{self.ns}/sim/links"
+
+    @property
+    def events(self) -> str:
+        return f"{self.ns}/sim/events"
+
+    @property
+    def truth(self) -> str:
+        return f"{self.ns}/sim/truth"
+
+    @property
+    def faults(self) -> str:
+        return f"{self.ns}/sim/faults"
+
+    # wildcards
+    @property
+    def all(self) -> str:
+        return f"{self.ns}/**"
+
+    @property
+    def all_states(self) -> str:
+        return f"{self.ns}/fleet/*/state"
+
+    @property
+    def all_cmds(self) -> str:
+        return f"{self.ns}/sim/*/cmd"
+
+    @property
+    def all_alive(self) -> str:
+        return f"{self.ns}/alive/*"
+
+    def agent_of(self, key: str) -> str | None:
+        """The agent id in `{ns}/fleet/{id}/...`, `{ns}/sim/{id}/...` or `{ns}/alive/{id}`."""
+        parts = str(key).split("/")
+        if len(parts) >= 3 and parts[0] == self.ns:
+            if parts[1] in ("fleet", "sim") and len(parts) == 4:
+                return parts[2]
+            if parts[1] == "alive" and len(parts) == 3:
+                return parts[2]
+        return None
+
+    def message_type(self, key: str) -> str | None:
+        """Which schema a key carries (for the recorder and the replay), or None."""
+        parts = str(key).split("/")
+        if not parts or parts[0] != self.ns:
+            return None
+        if len(parts) == 4 and parts[1] in ("sim", "fleet"):
+            return parts[3] if parts[3] in SCHEMAS else None
+        if len(parts) == 3 and parts[1] == "sim":
+            return parts[2] if parts[2] in SCHEMAS else None
+        return None
+
+
+def valid_agent_id(agent: str) -> bool:
+    """Ids become key-expression chunks: no separators, wildcards or control characters."""
+    return (isinstance(agent, str) and 0 < len(agent) <= _MAX_ID_LEN
+            and all(c.isalnum() or c in "-_" for c in agent))
+
+
+# --------------------------------------------------------------------------------------------
+# Schemas
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class F:
+    """One field. kind: int | float | str | bool | bytes | floats | ints | table | strs | map |
+    any. `n` fixes the length of floats/ints; `cols` makes floats a list of rows of that width;
+    `values` is the schema of a map's values (keys are strings); lo/hi bound numbers."""
+
+    kind: str
+    required: bool = True
+    lo: float | None = None
+    hi: float | None = None
+    n: int | None = None
+    cols: int | None = None
+    values: "F | None" = None
+    choices: tuple | None = None
+    max_len: int = 100_000
+
+
+_BIG = 1e6            # metres, m/s: anything beyond this is not a warehouse
+_TICK = F("int", lo=0, hi=2**62)
+_TIME = F("float", lo=0.0, hi=1e9)
+_ID = F("str", max_len=_MAX_ID_LEN)
+_SPEED = F("float", lo=-100.0, hi=100.0)
+
+SCHEMAS: dict[str, dict[str, F]] = {
+    # world -> agent, every control period
+    "sense": {
+        "tick": _TICK, "t": _TIME,
+        "enc": F("ints", n=2, lo=-2**62, hi=2**62),             # cumulative ticks left, right
+        "depth": F("bytes", required=False, max_len=MAX_PAYLOAD),  # 16-bit PNG
+        "intrinsics": F("map", required=False, values=F("float", lo=-_BIG, hi=_BIG)),
+        "fix": F("floats", required=False, n=3, lo=-_BIG, hi=_BIG),
+        # link row for this agent: sender id -> [loss probability, delay ms]
+        "hear": F("map", values=F("floats", n=2, lo=0.0, hi=1e6), max_len=4096),
+        "halted": F("bool", required=False),                    # collided / braked by the world
+    },
+    # agent -> world
+    "cmd": {"tick": _TICK, "v": _SPEED, "w": _SPEED},
+    # agent -> agents
+    "state": {
+        "id": _ID, "tick": _TICK, "t": _TIME,
+        "pose": F("floats", n=3, lo=-_BIG, hi=_BIG),
+        "v": _SPEED, "w": _SPEED,
+        "vd": F("floats", n=4, lo=-100.0, hi=100.0),
+        "radius": F("float", lo=0.01, hi=10.0),
+        "priority": F("int", lo=-2**31, hi=2**31),
+        "mode": F("str", choices=MODES),
+        "goal": F("floats", n=2, lo=-_BIG, hi=_BIG),
+        "plan_ms": F("float", required=False, lo=0.0, hi=1e6),
+    },
+    # agent -> viewers
+    "plan": {
+        "id": _ID, "tick": _TICK, "t": _TIME,
+        "traj": F("floats", cols=3, lo=-_BIG, hi=_BIG),
+        "mpc": F("floats", required=False, cols=3, lo=-_BIG, hi=_BIG),
+        "samples": F("floats", required=False, cols=2, lo=-100.0, hi=100.0),
+        "scores": F("map", required=False, values=F("floats", lo=-1e12, hi=1e12)),
+        "rejected": F("map", required=False, values=F("int", lo=0, hi=2**31)),
+    },
+    # agent -> recorder / launcher: counters and timings
+    "stats": {
+        "id": _ID, "tick": _TICK, "t": _TIME,
+        "counters": F("map", values=F("float", lo=-1e15, hi=1e15)),
+        "final": F("bool", required=False),
+    },
+    "links": {
+        "tick": _TICK, "t": _TIME,
+        # receiver id -> sender id -> [loss, delay ms]; absent means cannot hear
+        "hear": F("map", values=F("map", values=F("floats", n=2, lo=0.0, hi=1e6))),
+    },
+    "events": {
+        "tick": _TICK, "t": _TIME,
+        "kind": F("str", max_len=64),
+        "a": F("str", required=False, max_len=_MAX_ID_LEN),
+        "b": F("str", required=False, max_len=_MAX_ID_LEN),
+        "xy": F("floats", required=False, n=2, lo=-_BIG, hi=_BIG),
+        "detail": F("any", required=False),
+    },
+    "truth": {
+        "tick": _TICK, "t": _TIME,
+        "agents": F("map", values=F("floats", n=5, lo=-_BIG, hi=_BIG)),   # x, y, th, v, w
+        # positions at every physics substep of the last period, for exact separations
+        "sub": F("map", required=False, values=F("floats", cols=3, lo=-_BIG, hi=_BIG)),
+        "status": F("map", required=False, values=F("str", max_len=32)),
+    },
+    "faults": {
+        "kind": F("str", choices=FAULT_KINDS),
+        "agents": F("strs", required=False, max_len=4096),
+        "at": F("float", required=False, lo=0.0, hi=1e9),
+        "duration": F("float", required=False, lo=0.0, hi=1e9),
+        "probability": F("float", required=False, lo=0.0, hi=1.0),
+        "delay_ms": F("float", required=False, lo=0.0, hi=1e6),
+        "groups": F("any", required=False),
+        "pairs": F("any", required=False),
+        "restart": F("bool", required=False),
+    },
+    "config": {"agent": F("any"), "world": F("any")},
+}
+
+
+def _check(spec: F, value, path: str):
+    k = spec.kind
+    if k == "any":
+        return value
+    if k == "bool":
+        if not isinstance(value, bool):
+            raise ProtocolError(f"{path}: expected bool")
+        return value
+    if k in ("int", "float"):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ProtocolError(f"{path}: expected number")
+        if k == "int" and not isinstance(value, int):
+            raise ProtocolError(f"{path}: expected integer")
+        if k == "float":
+            value = float(value)
+            if not math.isfinite(value):
+                raise ProtocolError(f"{path}: not finite")
+        if (spec.lo is not None and value < spec.lo) or (spec.hi is not None and value > spec.hi):
+            raise ProtocolError(f"{path}: {value} out of range [{spec.lo}, {spec.hi}]")
+        return value
+    if k == "str":
+        if not isinstance(value, str) or len(value) > spec.max_len:
+            raise ProtocolError(f"{path}: expected string of at most {spec.max_len} chars")
+        if spec.choices is not None and value not in spec.choices:
+            raise ProtocolError(f"{path}: {value!r} not one of {spec.choices}")
+        return value
+    if k == "bytes":
+        if not isinstance(value, (bytes, bytearray)) or len(value) > spec.max_len:
+            raise ProtocolError(f"{path}: expected bytes")
+        return bytes(value)
+    if k in ("floats", "ints", "strs"):
+        if not isinstance(value, (list, tuple)) or len(value) > spec.max_len:
+            raise ProtocolError(f"{path}: expected list")
+        if spec.n is not None and len(value) != spec.n:
+            raise ProtocolError(f"{path}: expected {spec.n} items, got {len(value)}")
+        if k == "strs":
+            return [_check(F("str", max_len=_MAX_ID_LEN), x, f"{path}[{i}]")
+                    for i, x in enumerate(value)]
+        item = F("float" if k == "floats" else "int", lo=spec.lo, hi=spec.hi)
+        if spec.cols is not None:
+            row = F("floats", n=spec.cols, lo=spec.lo, hi=spec.hi)
+            return [_check(row, r, f"{path}[{i}]") for i, r in enumerate(value)]
+        return [_check(item, x, f"{path}[{i}]") for i, x in enumerate(value)]
+    if k == "map":
+        if not isinstance(value, dict) or len(value) > spec.max_len:
+            raise ProtocolError(f"{path}: expected map")
+        out = {}
+        for key, val in value.items():
+            if not isinstance(key, str) or len(key) > _MAX_ID_LEN:
+                raise ProtocolError(f"{path}: bad key")
+            out[key] = _check(spec.values, val, f"{path}.{key}") if spec.values else val
+        return out
+    raise ProtocolError(f"{path}: unknown schema kind {k}")  # pragma: no cover - schema bug
+
+
+def validate(msg_type: str, obj) -> dict:
+    """Check `obj` against the schema of `msg_type`; return the cleaned copy or raise."""
+    schema = SCHEMAS[msg_type]
+    if not isinstance(obj, dict):
+        raise ProtocolError(f"{msg_type}: payload is not a map")
+    if obj.get("v") != SCHEMA_VERSION:
+        raise ProtocolError(f"{msg_type}: schema version {obj.get('v')!r}, "
+                            f"expected {SCHEMA_VERSION}")
+    out = {"v": SCHEMA_VERSION}
+    for name, spec in schema.items():
+        if name not in obj or obj[name] is None:
+            if spec.required:
+                raise ProtocolError(f"{msg_type}.{name}: missing")
+            continue
+        out[name] = _check(spec, obj[name], f"{msg_type}.{name}")
+    if "id" in schema and not valid_agent_id(out["id"]):
+        raise ProtocolError(f"{msg_type}.id: not a valid agent id")
+    return out
+
+
+def encode(msg_type: str, **fields) -> bytes:
+    """Build, validate and pack a message. Raises ProtocolError: a bug in the sender."""
+    msg = validate(msg_type, {"v": SCHEMA_VERSION, **fields})
+    return msgpack.packb(msg, use_bin_type=True)
+
+
+def unpack(payload: bytes):
+    """msgpack -> Python, with limits so a hostile payload cannot exhaust memory."""
+    if len(payload) > MAX_PAYLOAD:
+        raise ProtocolError("payload too large")
+    return msgpack.unpackb(payload, raw=False, strict_map_key=True, use_list=True,
+                           max_buffer_size=MAX_PAYLOAD)
+
+
+@dataclass
+class DropCounter:
+    """Counts dropped messages per key type and reason; shared by one process's handlers."""
+
+    dropped: Counter = field(default_factory=Counter)
+    last_error: str = ""
+
+    def total(self) -> int:
+        return sum(self.dropped.values())
+
+
+def decode(msg_type: str, payload: bytes, drops: DropCounter | None = None) -> dict | None:
+    """Unpack and validate; on any failure count it in `drops` and return None. Never raises."""
+    try:
+        return validate(msg_type, unpack(bytes(payload)))
+    except Exception as exc:  # noqa: BLE001 - hostile input may raise anything inside msgpack
+        if drops is not None:
+            drops.dropped[msg_type] += 1
+            drops.last_error = f"{type(exc).__name__}: {exc}"[:200]
+        return None
+
+
+def json_schema(msg_type: str) -> dict:
+    """A JSON Schema of a message type (the MCAP recorder registers one per channel)."""
+
+    def conv(spec: F) -> dict:
+        k = spec.kind
+        num = {}
+        if spec.lo is not None:
+            num["minimum"] = spec.lo
+        if spec.hi is not None:
+            num["maximum"] = spec.hi
+        if k == "any":
+            return {}
+        if k == "bool":
+            return {"type": "boolean"}
+        if k == "int":
+            return {"type": "integer", **num}
+        if k == "float":
+            return {"type": "number", **num}
+        if k == "str":
+            s = {"type": "string", "maxLength": spec.max_len}
+            if spec.choices:
+                s["enum"] = list(spec.choices)
+            return s
+        if k == "bytes":
+            return {"type": "string", "contentEncoding": "base64"}
+        if k in ("floats", "ints", "strs"):
+            item = {"floats": {"type": "number", **num}, "ints": {"type": "integer", **num},
+                    "strs": {"type": "string"}}[k]
+            if spec.cols is not None:
+                item = {"type": "array", "items": {"type": "number", **num},
+                        "minItems": spec.cols, "maxItems": spec.cols}
+            arr = {"type": "array", "items": item}
+            if spec.n is not None:
+                arr.update(minItems=spec.n, maxItems=spec.n)
+            return arr
+        if k == "map":
+            return {"type": "object",
+                    "additionalProperties": conv(spec.values) if spec.values else {}}
+        raise ValueError(k)  # pragma: no cover
+
+    schema = SCHEMAS[msg_type]
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": f"agv.{msg_type}.v{SCHEMA_VERSION}",
+        "type": "object",
+        "properties": {"v": {"const": SCHEMA_VERSION},
+                       **{name: conv(spec) for name, spec in schema.items()}},
+        "required": ["v"] + [n for n, s in schema.items() if s.required],
+    }

@@ -1,0 +1,279 @@
+"""The world process: `WorldSim` driven over Zenoh, in lockstep or on the wall clock (DESIGN §6).
+
+Keys (agv_agent.protocol.Keys):
+  publishes  sim/{id}/sense, sim/links, sim/events, sim/truth, liveliness alive/world
+  subscribes sim/*/cmd, sim/faults, liveliness alive/*
+  queryable  sim/{id}/config
+
+Lockstep: tick k's sense goes to every live agent; the world advances only when every live agent
+has answered tick k with its cmd (bounded wait; a silent agent is sent its sense again). Each
+sense carries the agent's row of the link table, restricted to the senders that answered the
+previous tick, so the agent knows exactly which neighbour states to wait for: that is what makes
+two runs of one seed identical. Realtime: the same steps on a wall-clock period; late agents act
+late, as on a LAN.
+"""
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+
+import zenoh
+
+from agv_agent import protocol
+from agv_agent.protocol import DropCounter, Keys
+from world_sim.scenario import FaultSpec, Scenario, agent_config
+from world_sim.sim import Event, WorldSim
+
+
+@dataclass
+class WorldOptions:
+    ns: str = protocol.DEFAULT_NS
+    mode: str = "lockstep"                 # lockstep | realtime
+    start_timeout_s: float = 60.0          # wait this long for every agent to come up
+    step_timeout_s: float = 10.0           # lockstep: give up on a silent agent after this
+    resend_s: float = 1.0                  # lockstep: resend a tick's sense after this
+    linger_s: float = 0.3                  # after run_end, let the last messages drain
+
+
+@dataclass
+class _Inbox:
+    """What the Zenoh callbacks hand to the main loop (they must never block)."""
+
+    cond: threading.Condition = field(default_factory=threading.Condition)
+    cmds: dict = field(default_factory=dict)          # id -> (tick, v, w)
+    live: set = field(default_factory=set)
+    faults: queue.SimpleQueue = field(default_factory=queue.SimpleQueue)
+    drops: DropCounter = field(default_factory=DropCounter)
+
+
+class WorldNode:
+    def __init__(self, scenario: Scenario, opts: WorldOptions, stop: threading.Event):
+        self.sc = scenario
+        self.opts = opts
+        self.keys = Keys(opts.ns)
+        self.stop = stop
+        self.sim = WorldSim(scenario)
+        self.ids = [a.id for a in scenario.agents]
+        self.inbox = _Inbox()
+        self.deadline_misses = {i: 0 for i in self.ids}
+        self.started = False
+
+    # ---------------------------------------------------------------- callbacks (zenoh threads)
+    def _on_cmd(self, sample: zenoh.Sample) -> None:
+        agent = self.keys.agent_of(sample.key_expr)
+        msg = protocol.decode("cmd", sample.payload.to_bytes(), self.inbox.drops)
+        if msg is None or agent not in self.sim.bodies:
+            if msg is not None:
+                self.inbox.drops.dropped["cmd_unknown_agent"] += 1
+            return
+        with self.inbox.cond:
+            prev = self.inbox.cmds.get(agent)
+            if prev is None or msg["tick"] >= prev[0]:
+                self.inbox.cmds[agent] = (msg["tick"], msg["v"], msg["w"])
+            self.inbox.cond.notify_all()
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        agent = self.keys.agent_of(sample.key_expr)
+        if agent not in self.sim.bodies:
+            return
+        with self.inbox.cond:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.inbox.live.add(agent)
+            else:
+                self.inbox.live.discard(agent)
+            self.inbox.cond.notify_all()
+
+    def _on_fault(self, sample: zenoh.Sample) -> None:
+        msg = protocol.decode("faults", sample.payload.to_bytes(), self.inbox.drops)
+        if msg is not None:
+            self.inbox.faults.put(msg)
+
+    def _on_config(self, query: zenoh.Query) -> None:
+        agent = self.keys.agent_of(query.key_expr)
+        if agent not in self.sim.bodies:
+            query.reply_err(f"no agent {agent!r} in scenario {self.sc.name}".encode())
+            return
+        cfg = agent_config(self.sc, agent)
+        cfg["world"]["mode"] = self.opts.mode
+        if self.started:  # a restarted agent resumes from where its AGV stands
+            cfg["agent"]["start"] = list(self.sim.bodies[agent].pose())
+            cfg["world"]["rejoin"] = True
+        query.reply(query.key_expr, protocol.encode("config", **cfg))
+
+    # ---------------------------------------------------------------- main loop
+    def run(self, session: zenoh.Session) -> int:
+        k = self.keys
+        self.pub_sense = {i: session.declare_publisher(k.sense(i)) for i in self.ids}
+        self.pub_truth = session.declare_publisher(k.truth)
+        self.pub_links = session.declare_publisher(k.links)
+        self.pub_events = session.declare_publisher(k.events)
+        subs = [session.declare_subscriber(k.all_cmds, self._on_cmd),
+                session.declare_subscriber(k.faults, self._on_fault),
+                session.declare_queryable(f"{self.opts.ns}/sim/*/config", self._on_config),
+                session.liveliness().declare_subscriber(k.all_alive, self._on_alive,
+                                                        history=True)]
+        token = session.liveliness().declare_token(k.alive("world"))
+        try:
+            if not self._wait_for_agents():
+                self._publish_event(Event("run_end", 0.0, detail={
+                    "reason": "start_timeout",
+                    "missing": sorted(set(self.ids) - self.inbox.live)}))
+                return 1
+            self.started = True
+            self._publish_event(Event("start", 0.0, detail={
+                "scenario": self.sc.name, "seed": self.sc.seed, "mode": self.opts.mode,
+                "agents": self.ids}))
+            for e in self.sim.begin():
+                self._publish_event(e)
+            reason = self._loop()
+            self._publish_event(Event("run_end", self.sim.t, detail={
+                "reason": reason, "ticks": self.sim.tick,
+                "deadline_misses": self.deadline_misses,
+                "dropped": dict(self.inbox.drops.dropped)}))
+            time.sleep(self.opts.linger_s)
+            return 0
+        finally:
+            token.undeclare()
+            for s in subs:
+                s.undeclare()
+
+    def _wait_for_agents(self) -> bool:
+        deadline = time.monotonic() + self.opts.start_timeout_s
+        with self.inbox.cond:
+            while not self.stop.is_set() and set(self.ids) - self.inbox.live:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self.inbox.cond.wait(min(left, 0.2))
+        return not self.stop.is_set()
+
+    def _loop(self) -> str:
+        dt = self.sc.dt
+        next_wall = time.monotonic()
+        answered = set()          # agents that answered the previous tick (published a state)
+        while True:
+            self._apply_liveliness()
+            self._apply_faults()
+            table = self.sim.links()
+            self._publish_tick_outputs(table)
+            expected = [i for i in self.ids if i not in self.sim.lost]
+            for i in expected:
+                self._send_sense(i, table, answered)
+            if self.opts.mode == "lockstep":
+                answered = self._collect_lockstep(expected, table, answered)
+            else:
+                next_wall += dt
+                answered = self._collect_realtime(expected, next_wall)
+            if self.stop.is_set():
+                return "interrupted"
+            for e in self.sim.step():
+                self._publish_event(e)
+            reason = self.sim.finished()
+            if reason:
+                self._publish_tick_outputs(self.sim.links())
+                return reason
+
+    def _send_sense(self, agent: str, table: dict, answered: set) -> None:
+        row = table.get(agent, {})
+        if self.opts.mode == "lockstep":  # only senders whose state of the last tick exists
+            row = {tx: link for tx, link in row.items() if tx in answered}
+        self.pub_sense[agent].put(protocol.encode("sense", **self.sim.sense(agent, row)))
+
+    def _collect_lockstep(self, expected, table, answered) -> set:
+        tick = self.sim.tick
+        start = time.monotonic()
+        last_send = start
+        cache = {}
+        with self.inbox.cond:
+            while not self.stop.is_set():
+                live = self.inbox.live
+                missing = [i for i in expected if i in live
+                           and self.inbox.cmds.get(i, (-1,))[0] < tick]
+                if not missing:
+                    break
+                now = time.monotonic()
+                if now - start > self.opts.step_timeout_s:
+                    for i in missing:
+                        self.deadline_misses[i] += 1
+                    break
+                if now - last_send > self.opts.resend_s:   # a sense may have been lost
+                    last_send = now
+                    for i in missing:
+                        cache.setdefault(i, protocol.encode(
+                            "sense", **self.sim.sense(i, {tx: ln for tx, ln in table.get(
+                                i, {}).items() if tx in answered})))
+                        self.pub_sense[i].put(cache[i])
+                self.inbox.cond.wait(0.05)
+            done = set()
+            for i in expected:
+                c = self.inbox.cmds.get(i)
+                if c is not None and c[0] == tick:
+                    self.sim.command(i, c[1], c[2])
+                    done.add(i)
+        return done
+
+    def _collect_realtime(self, expected, next_wall) -> set:
+        tick = self.sim.tick
+        while not self.stop.is_set():
+            left = next_wall - time.monotonic()
+            if left <= 0:
+                break
+            self.stop.wait(min(left, 0.05))
+        done = set()
+        with self.inbox.cond:
+            for i in expected:
+                c = self.inbox.cmds.get(i)
+                if c is None:
+                    continue
+                if c[0] < tick:
+                    self.deadline_misses[i] += 1
+                self.sim.command(i, c[1], c[2])
+                done.add(i)
+        return done
+
+    def _apply_liveliness(self) -> None:
+        with self.inbox.cond:
+            live = set(self.inbox.live)
+        for i in self.ids:
+            e = self.sim.set_lost(i, i not in live)
+            if e is not None:
+                self._publish_event(e)
+
+    def _apply_faults(self) -> None:
+        while True:
+            try:
+                msg = self.inbox.faults.get_nowait()
+            except queue.Empty:
+                return
+            if msg["kind"] == "clear":
+                for f in self.sim.faults.clear():
+                    self._publish_event(Event("fault_end", self.sim.t, detail={"kind": f.kind}))
+                continue
+            if msg["kind"] in ("kill_agent", "kill_world"):
+                continue  # process faults are carried out by the launcher (it owns processes)
+            groups = msg.get("groups") or ()
+            self.sim.inject(FaultSpec(
+                at=max(self.sim.t, msg.get("at", self.sim.t)),
+                duration=msg.get("duration", 1.0), kind=msg["kind"],
+                agents=tuple(msg.get("agents") or ()),
+                probability=msg.get("probability", 1.0), delay_ms=msg.get("delay_ms", 0.0),
+                groups=tuple(tuple(g) for g in groups if isinstance(g, list)),
+                pairs=tuple(tuple(p) for p in (msg.get("pairs") or ()))))
+
+    def _publish_tick_outputs(self, table) -> None:
+        self.pub_truth.put(protocol.encode("truth", **self.sim.truth()))
+        self.pub_links.put(protocol.encode("links", tick=self.sim.tick, t=self.sim.t,
+                                           hear=table))
+
+    def _publish_event(self, e: Event) -> None:
+        self.pub_events.put(protocol.encode("events", tick=self.sim.tick, t=e.t, **e.fields()))
+
+
+def run_world(scenario: Scenario, conf: zenoh.Config, opts: WorldOptions,
+              stop: threading.Event) -> int:
+    node = WorldNode(scenario, opts, stop)
+    with zenoh.open(conf) as session:
+        return node.run(session)
+
