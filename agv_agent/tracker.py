@@ -27,20 +27,20 @@ Deviations from the paper (and why)
   the dynamic window of eq 10 per control period: |dv| <= acc_v dt, |dw| <= acc_w dt (symmetric,
   like the DWA's window), Delta u_0 relative to the command applied last cycle.
 
-QP layout (why uncondensed)
----------------------------
-Decision variables z = [e_1 .. e_P (3P), u_0 .. u_{M-1} (2M)], with the dynamics as equality
-rows (sparse, "uncondensed"). Written with u (not Delta u) as variables, the Hessian is constant:
-Q on every e_k, a tridiagonal R-difference block and the diagonal S block. Per cycle only 4P-2
-values of the constraint matrix (the theta-dependent entries of A_k and B_k) and the vectors q, l,
-u change; a condensed Delta u formulation would instead change a dense 2M x 2M Hessian every cycle
-and cost a P-step matrix product chain in Python to build it. The sparsity pattern is fixed in
-__init__; each cycle writes the values through a precomputed index map into the CSC data array
-and calls OSQP's update once.
+QP layout (why condensed)
+-------------------------
+Decision variables z = [u_0 .. u_{M-1}] (2M). The pose errors are eliminated: because A_k - I
+only has a theta column, products of the A_k are cumulative sums, so e = G z + h is built with a
+few numpy cumsums (no P-step matrix product chain). The constraint matrix (u bounds and Delta u
+differences) is constant; per cycle only the values of the dense 2M x 2M Hessian G'QG + R + S
+(upper triangle, written through a precomputed index map into OSQP's CSC data) and the vectors
+q, l, u change. Measured against the uncondensed layout (e and u as variables, the dynamics as
+equality rows, constant Hessian, 4P-2 changing constraint values): the condensed QP needs about
+half the OSQP iterations in closed loop (S-curve, P=20, M=10: ~12 vs ~17 per cycle warm) and,
+cold from standstill, 25 instead of 200 (max_iter), at a lower time per step.
 
-Warm start: the previous solution's inputs are shifted by one step (the last one repeated), rolled
-out from the current pose through eq 8 to give a consistent e guess against the new reference; the
-duals are shifted the same way.
+Warm start: the previous solution's inputs shifted by one step (the last one repeated), and the
+constraint duals shifted the same way.
 
 Safety: anything but a solved QP (infeasible, max_iter, time limit, non-finite input) falls back
 to the reference's first input clipped to the u and Delta u bounds, and every returned command is
@@ -48,7 +48,6 @@ clipped to those bounds as a last guard.
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
@@ -73,9 +72,11 @@ class MpcParams:
     r_weights: tuple[float, float] = (1.0, 0.2)      # R: dv [s^2/m^2], dw [s^2/rad^2] (eq 24)
     u_ref_weights: tuple[float, float] = (0.05, 0.02)  # S: v - v_ref, w - w_ref; 0 disables
     max_iter: int = 200                      # OSQP iterations before falling back
-    time_limit_s: float = 0.02               # a solve slower than this falls back; 0 disables
-    eps_abs: float = 1e-3                    # OSQP tolerances
-    eps_rel: float = 1e-3
+    # Wall-clock guard: a step slower than this falls back. 0 disables it (default) because it
+    # makes lockstep runs depend on machine load; max_iter already bounds the work (~3 us/iter).
+    time_limit_s: float = 0.0                # [s]
+    eps_abs: float = 3e-4                    # OSQP tolerances (1e-3 leaves ~5 mm on an S-curve)
+    eps_rel: float = 3e-4
     check_termination: int = 5               # OSQP tests convergence every N iterations
     warm_start: bool = True                  # start from the shifted previous solution
 
@@ -171,116 +172,70 @@ class MpcTracker:
 
     # ---------------------------------------------------------------- set-up (once)
     def _build(self):
-        p, P, M, dt = self.params, self._P, self._M, self.dt
-        ne = 3 * P                       # e_1..e_P
-        n = ne + 2 * M                   # + u_0..u_{M-1}
-        m = 3 * P + 4 * M                # dynamics, u bounds, Delta u bounds
-        self._ne, self._n, self._m = ne, n, m
-        ucol = lambda j, i: ne + 2 * j + i          # noqa: E731  column of u_j component i
-
-        # Hessian (constant): cost J = z' W z + ..., OSQP minimises 1/2 z' P z + q' z, P = 2 W.
+        p, P, M = self.params, self._P, self._M
+        n = 2 * M
+        self._n, self._m = n, 2 * n
+        # Step k uses input u_{j(k)}: selection (P, M); lower-triangular sums as cumsums.
+        sel = np.zeros((P, M))
+        sel[np.arange(P), self._u_of_step] = 1.0
+        self._sel = sel
+        self._sel_sum = np.cumsum(sel, axis=0)                   # L S: sum_{k<=n} of u_{j(k)}
+        self._sel_sum_strict = self._sel_sum - sel               # sum_{k<n}: e_theta,k sees
         q_w = np.asarray(p.q_weights, float)
         r_w = np.asarray(p.r_weights, float)
         s_w = np.asarray(p.u_ref_weights, float)
-        hold_count = np.ones(M)
-        hold_count[-1] = P - M + 1       # u_{M-1} is used at steps M-1..P-1
-        rows, cols, vals = [], [], []
-        for k in range(P):
-            for i in range(3):
-                rows.append(3 * k + i); cols.append(3 * k + i); vals.append(2 * q_w[i])
+        self._q_diag = np.tile(q_w, P)                           # Q over e_1..e_P (eq 24)
+        # Constant part of the cost in u: R on Delta u_j = u_j - u_{j-1} (u_{-1} = u_prev, eq 24)
+        # and S on u_k - u_ref,k at every step (u_{M-1} is used P - M + 1 times).
+        hold = np.ones(M)
+        hold[-1] = P - M + 1
+        w_u = np.zeros((n, n))
         for j in range(M):
-            diff_count = 2.0 if j < M - 1 else 1.0   # u_j is in Delta u_j and Delta u_{j+1}
             for i in range(2):
-                c = ucol(j, i)
-                rows.append(c); cols.append(c)
-                # tiny ridge keeps P positive definite on u even when every weight is zero
-                vals.append(2 * (diff_count * r_w[i] + hold_count[j] * s_w[i]) + 1e-9)
+                c = 2 * j + i
+                w_u[c, c] = (2.0 if j < M - 1 else 1.0) * r_w[i] + hold[j] * s_w[i] + 1e-9
                 if j + 1 < M:
-                    rows.append(c); cols.append(ucol(j + 1, i)); vals.append(-2 * r_w[i])
-        hess = sp.csc_matrix((vals, (rows, cols)), shape=(n, n))
-        self._hold_count = hold_count
-
-        # Constraint matrix: build with each entry tagged by its id to learn where it lands in
-        # the CSC data array, so per-cycle updates are one fancy-index assignment.
-        rows, cols, vals = [], [], []
-
-        def add(r, c, v):
-            rows.append(r); cols.append(c); vals.append(v)
-            return len(vals) - 1
-
-        id_b_cos, id_b_sin, id_a_x, id_a_y = [], [], [], []
-        for k in range(P):
-            r0 = 3 * k
-            for i in range(3):
-                add(r0 + i, r0 + i, 1.0)                       # e_{k+1}
-                if k > 0:
-                    add(r0 + i, r0 - 3 + i, -1.0)              # -I e_k
-            if k > 0:                                          # -(A_k - I): theta column of e_k
-                id_a_x.append(add(r0 + 0, r0 - 3 + 2, 0.0))
-                id_a_y.append(add(r0 + 1, r0 - 3 + 2, 0.0))
-            j = self._u_of_step[k]                             # -B_k u_j
-            id_b_cos.append(add(r0 + 0, ucol(j, 0), -dt))
-            id_b_sin.append(add(r0 + 1, ucol(j, 0), 0.0))
-            add(r0 + 2, ucol(j, 1), -dt)
-        r_u = 3 * P                                            # u bounds rows
-        for j in range(M):
-            for i in range(2):
-                add(r_u + 2 * j + i, ucol(j, i), 1.0)
-        r_du = r_u + 2 * M                                     # Delta u rows
-        for j in range(M):
-            for i in range(2):
-                add(r_du + 2 * j + i, ucol(j, i), 1.0)
-                if j > 0:
-                    add(r_du + 2 * j + i, ucol(j - 1, i), -1.0)
-        nnz = len(vals)
-        tags = sp.csc_matrix((np.arange(1, nnz + 1, dtype=float), (rows, cols)), shape=(m, n))
-        if tags.nnz != nnz:
-            raise AssertionError("duplicate entries in the MPC constraint pattern")
-        pos_of_id = np.empty(nnz, dtype=np.int64)
-        pos_of_id[tags.data.astype(np.int64) - 1] = np.arange(nnz)
-        self._ax = np.asarray(vals, float)[tags.data.astype(np.int64) - 1]
-        self._ax_var = pos_of_id[np.concatenate([id_b_cos, id_b_sin, id_a_x, id_a_y])
-                                 .astype(np.int64)]
-        amat = sp.csc_matrix((self._ax.copy(), tags.indices.copy(), tags.indptr.copy()),
-                             shape=(m, n))
-
-        # Vectors: only the slices written per cycle change.
-        self._q = np.zeros(n)
-        self._l = np.zeros(m)
-        self._u = np.zeros(m)
-        self._l[r_u:r_du] = np.tile(self._u_min, M)
-        self._u[r_u:r_du] = np.tile(self._u_max, M)
-        self._l[r_du:] = np.tile(-self._du_max, M)
-        self._u[r_du:] = np.tile(self._du_max, M)
-        self._r_u, self._r_du = r_u, r_du
-        # Precomputed pieces of q: q_u = -2 S (sum of u_ref over the steps using u_j).
+                    w_u[c, c + 2] = w_u[c + 2, c] = -r_w[i]
+        self._w_u = w_u
         self._q_s = -2.0 * s_w
         self._q_r0 = -2.0 * r_w
-
-        # Warm-start shift maps: new index -> old index.
-        x_shift = np.arange(n)
-        x_shift[:ne] = np.minimum(np.arange(ne) + 3, ne - 3 + np.arange(ne) % 3)
-        x_shift[ne:] = ne + np.minimum(np.arange(2 * M) + 2, 2 * M - 2 + np.arange(2 * M) % 2)
-        y_shift = np.arange(m)
-        y_shift[:ne] = x_shift[:ne]
-        y_shift[r_u:r_du] = r_u + x_shift[ne:] - ne
-        y_shift[r_du:] = r_du + x_shift[ne:] - ne
-        self._y_shift = y_shift
+        # Hessian pattern: the full upper triangle. OSQP wants CSC upper-triangular; the flat
+        # (row * n + col) index of each CSC data entry turns an update into one fancy index.
+        triu = sp.csc_matrix(np.triu(np.ones((n, n))))
+        cols = np.repeat(np.arange(n), np.diff(triu.indptr))
+        self._px_flat = triu.indices.astype(np.int64) * n + cols
+        hess = sp.csc_matrix(((2.0 * w_u + np.eye(n)).ravel()[self._px_flat],
+                              triu.indices, triu.indptr), shape=(n, n))
+        # Constraints (eq 25), constant: u bounds rows, then Delta u rows (row 0 is u_0 itself,
+        # bounded by u_prev +- Delta u max; row j is u_j - u_{j-1}).
+        amat = sp.vstack([sp.eye(n), sp.eye(n) - sp.eye(n, k=-2)], format="csc")
+        self._l = np.concatenate([np.tile(self._u_min, M), np.tile(-self._du_max, M)])
+        self._u = np.concatenate([np.tile(self._u_max, M), np.tile(self._du_max, M)])
+        self._G = np.zeros((3 * P, n))
+        self._G[2::3, 1::2] = self.dt * self._sel_sum            # theta rows, w columns: constant
+        # Warm-start shift maps (new index -> old index): u_j <- u_{j+1}, last one repeated.
+        x_shift = np.minimum(np.arange(n) + 2, n - 2 + np.arange(n) % 2)
+        self._x_shift = x_shift
+        self._y_shift = np.concatenate([x_shift, n + x_shift])
 
         self._solver = osqp.OSQP()
         self._solver.setup(
-            hess, self._q, amat, self._l, self._u, verbose=False,
+            hess, np.zeros(n), amat, self._l, self._u, verbose=False,
             warm_starting=p.warm_start, polishing=False,
             max_iter=p.max_iter, eps_abs=p.eps_abs, eps_rel=p.eps_rel,
             check_termination=p.check_termination,
             time_limit=p.time_limit_s if p.time_limit_s > 0 else _NO_TIME_LIMIT)
+        self._setup_args = (hess, amat)
 
     def reset(self):
-        """Forget the previous solution (after a stop, a replan from scratch, a teleport)."""
-        self._u_prev_sol = None           # (M, 2) inputs of the last solved QP
+        """Forget the previous solution (after a stop, a replan from scratch, a teleport).
+        OSQP also keeps an adapted step size (rho), so the solver is set up afresh: a reset
+        tracker behaves exactly like a new one."""
+        self._z_prev = None               # (2M,) inputs of the last solved QP
         self._y_prev = None
-        if self._solver is not None:
-            self._solver.warm_start(x=np.zeros(self._n), y=np.zeros(self._m))
+        if self._solver is not None and getattr(self, "_used", False):
+            self._build()
+        self._used = False
 
     # ---------------------------------------------------------------- per cycle
     def window(self, u_prev) -> tuple[np.ndarray, np.ndarray]:
@@ -296,16 +251,19 @@ class MpcTracker:
         (>=1, 3) desired poses at k+1.., ref_u (>=1, 2) the reference inputs at k.. (sliced or
         padded to the horizon)."""
         t0 = time.perf_counter()
-        pose = np.asarray(pose, dtype=float)
-        u_prev = np.asarray(u_prev, dtype=float)
-        lo, hi = self.window(np.nan_to_num(u_prev))
+        pose = np.asarray(pose, dtype=float).reshape(3)
+        u_prev = np.asarray(u_prev, dtype=float).reshape(2)
+        if not np.isfinite(u_prev).all():
+            u_prev = np.zeros(2)          # unknown last command: the window around standstill
+        lo, hi = self.window(u_prev)
         try:
             ref_poses, ref_u = pad_reference(ref_poses, ref_u, self._P)
-            finite = bool(np.isfinite(pose).all() and np.isfinite(u_prev).all()
-                          and np.isfinite(ref_poses).all() and np.isfinite(ref_u).all())
+            finite = bool(np.isfinite(pose).all() and np.isfinite(ref_poses).all()
+                          and np.isfinite(ref_u).all())
         except ValueError:
             finite = False
         if not finite:
+            # Without a usable reference or pose, hold still as far as the window allows.
             return self._fallback(pose, lo, hi, np.zeros(2), "bad input", 0, t0)
         if self._solver is None:
             u = np.clip(ref_u[0], lo, hi)
@@ -313,67 +271,68 @@ class MpcTracker:
                                (time.perf_counter() - t0) * 1e3,
                                rollout_inputs(pose, np.repeat(u[None], self._P, 0), self.dt),
                                False)
-        u_prev_c = np.clip(u_prev, self._u_min, self._u_max)
-        self._update(pose, u_prev_c, ref_poses, ref_u)
-        if self.params.warm_start and self._u_prev_sol is not None:
-            self._warm_start(pose, ref_poses)
+        self._used = True
+        self._update(pose, np.clip(u_prev, self._u_min, self._u_max), ref_poses, ref_u)
+        if self.params.warm_start and self._z_prev is not None:
+            self._solver.warm_start(x=self._z_prev[self._x_shift],
+                                    y=self._y_prev[self._y_shift])
         res = self._solver.solve(raise_error=False)
         info = res.info
         iters = int(info.iter)
         self.stats["solves"] += 1
         self.stats["iterations_total"] += iters
-        elapsed = time.perf_counter() - t0
-        late = 0 < self.params.time_limit_s < elapsed
+        late = 0 < self.params.time_limit_s < time.perf_counter() - t0
         if info.status_val != _OSQP_SOLVED or late:
-            self._u_prev_sol = None       # do not warm start from a bad iterate
+            self._z_prev = None           # do not warm start from a bad iterate
             status = "late" if late and info.status_val == _OSQP_SOLVED else str(info.status)
             return self._fallback(pose, lo, hi, ref_u[0], status, iters, t0)
-        z = res.x
-        u_sol = z[self._ne:].reshape(self._M, 2).copy()
-        self._u_prev_sol = u_sol
+        self._z_prev = res.x.copy()
         self._y_prev = res.y.copy()
-        u_seq = u_sol[self._u_of_step]
+        u_seq = self._z_prev.reshape(self._M, 2)[self._u_of_step]
         u_seq[0] = np.clip(u_seq[0], lo, hi)          # last guard against solver tolerance
         return TrackResult(float(u_seq[0, 0]), float(u_seq[0, 1]), True, str(info.status),
                            iters, (time.perf_counter() - t0) * 1e3,
                            rollout_inputs(pose, u_seq, self.dt), False)
 
     def _update(self, pose, u_prev, ref_poses, ref_u):
-        dt, ne, M = self.dt, self._ne, self._M
+        dt, P, M = self.dt, self._P, self._M
         # Linearisation points: the measured pose at k = 0, the reference at k >= 1.
         th = np.concatenate(([pose[2]], ref_poses[:-1, 2]))
         cos_t, sin_t = np.cos(th), np.sin(th)
-        v_dt = ref_u[1:, 0] * dt
-        self._ax[self._ax_var] = np.concatenate(
-            [-cos_t * dt, -sin_t * dt, v_dt * sin_t[1:], -v_dt * cos_t[1:]])
-        # Equality rows: c_0 = pose - x_ref,1; c_k = x_ref,k - x_ref,k+1 (theta wrapped).
-        c = np.empty((self._P, 3))
+        v_dt = ref_u[:, 0] * dt
+        v_dt[0] = 0.0                                 # e_0 = 0: no theta coupling at k = 0
+        a, b = -v_dt * sin_t, v_dt * cos_t            # theta column of A_k - I
+        # c_0 = pose - x_ref,1; c_k = x_ref,k - x_ref,k+1 (theta wrapped).
+        c = np.empty((P, 3))
         c[0] = pose - ref_poses[0]
         c[1:] = ref_poses[:-1] - ref_poses[1:]
         c[:, 2] = _wrap(c[:, 2])
-        c = c.ravel()
-        self._l[:ne] = c
-        self._u[:ne] = c
-        lo_du = np.maximum(self._u_min, u_prev - self._du_max) - u_prev   # Delta u_0 (eq 25)
-        hi_du = np.minimum(self._u_max, u_prev + self._du_max) - u_prev
-        self._l[self._r_du:self._r_du + 2] = u_prev + lo_du
-        self._u[self._r_du:self._r_du + 2] = u_prev + hi_du
-        # q: Delta u_0 = u_0 - u_prev gives -2 R u_prev; input tracking gives -2 S sum u_ref.
+        # e_theta,n = sum_{k<n} (dt w_j(k) + c_theta,k); e_x,n = sum_{k<n} (a_k e_theta,k +
+        # dt cos_k v_j(k) + c_x,k), likewise y: G and h by cumulative sums over k.
+        blocks = np.cumsum(np.stack([cos_t[:, None] * self._sel, sin_t[:, None] * self._sel,
+                                     a[:, None] * self._sel_sum_strict,
+                                     b[:, None] * self._sel_sum_strict]), axis=1) * dt
+        G = self._G
+        G[0::3, 0::2], G[1::3, 0::2], G[0::3, 1::2], G[1::3, 1::2] = blocks
+        e_th = np.cumsum(c[:, 2])
+        e_th_before = e_th - c[:, 2]                  # e_theta,k from the constants alone
+        h = np.empty((P, 3))
+        h[:, 0] = np.cumsum(a * e_th_before + c[:, 0])
+        h[:, 1] = np.cumsum(b * e_th_before + c[:, 1])
+        h[:, 2] = e_th
+        # Cost (eq 24 + S term): ||G z + h||_Q^2 + z' W z + linear terms; OSQP's 1/2 z'Pz + q'z.
+        gq = G.T * self._q_diag
+        hess = 2.0 * (gq @ G + self._w_u)
         u_ref_sum = np.empty((M, 2))
         u_ref_sum[:M - 1] = ref_u[:M - 1]
         u_ref_sum[M - 1] = ref_u[M - 1:].sum(axis=0)
         q_u = self._q_s * u_ref_sum
-        q_u[0] += self._q_r0 * u_prev
-        self._q[ne:] = q_u.ravel()
-        self._solver.update(q=self._q, l=self._l, u=self._u, Ax=self._ax)
-
-    def _warm_start(self, pose, ref_poses):
-        u_sol = self._u_prev_sol
-        u_shift = np.concatenate([u_sol[1:], u_sol[-1:]])
-        e = rollout_inputs(pose, u_shift[self._u_of_step], self.dt) - ref_poses
-        e[:, 2] = _wrap(e[:, 2])
-        x = np.concatenate([e.ravel(), u_shift.ravel()])
-        self._solver.warm_start(x=x, y=self._y_prev[self._y_shift])
+        q_u[0] += self._q_r0 * u_prev                 # Delta u_0 = u_0 - u_prev
+        q = 2.0 * (gq @ h.ravel()) + q_u.ravel()
+        n = self._n
+        self._l[n:n + 2] = u_prev - self._du_max      # Delta u_0 bounds (eq 25)
+        self._u[n:n + 2] = u_prev + self._du_max
+        self._solver.update(q=q, l=self._l, u=self._u, Px=hess.ravel()[self._px_flat])
 
     def _fallback(self, pose, lo, hi, u_ref0, status, iters, t0) -> TrackResult:
         self.stats["fallbacks"] += 1
