@@ -1,0 +1,253 @@
+"""3D log-odds occupancy map (paper eq 14), OctoMap's update rule on a sparse voxel hash.
+
+The paper stores the map in an octree; what the planner needs from it is OctoMap's *update*
+(eq 14 with clamping, free-space clearing along each ray, "a voxel hit in this scan is not also
+cleared in this scan"), not the tree. Here voxels live in cubic blocks of 2^b voxels per edge,
+allocated on first touch, so memory grows with the observed volume, not with the world area.
+Blocks are rows of one pooled array (grown by doubling); a dict maps block index -> row, so a
+scan is a handful of vectorised numpy operations whatever the number of voxels.
+
+Voxel key (i, j, k) = floor(p / resolution): boundaries at multiples of the resolution, centres
+at (key + 0.5) * resolution, as in OctoMap.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+_FREE, _HIT = 1, 2
+
+
+def logodds(p: float) -> float:
+    """Eq 14: L = log(P / (1 - P))."""
+    return math.log(p / (1.0 - p))
+
+
+@dataclass
+class MapChange:
+    """Voxels whose state changed in one scan (keys (n, 3) int64)."""
+
+    became_occupied: np.ndarray
+    became_free: np.ndarray      # was occupied, now not
+    became_known: np.ndarray     # observed for the first time
+
+
+class OccupancyMap3D:
+    """Sparse blocked 3D log-odds grid with OctoMap's insertPointCloud semantics.
+
+    key_min/key_max (inclusive, (3,) ints) crop the map: voxels outside are never stored (the
+    map is limited to the world's bounds and a height range, like OctoMap's bounding box).
+    """
+
+    def __init__(self, resolution: float, prob_hit: float = 0.7, prob_miss: float = 0.4,
+                 clamp_min: float = 0.12, clamp_max: float = 0.97,
+                 occupancy_threshold: float = 0.5, key_min=None, key_max=None,
+                 block_bits: int = 4):
+        self.resolution = float(resolution)
+        self.l_hit = np.float32(logodds(prob_hit))
+        self.l_miss = np.float32(logodds(prob_miss))
+        self.l_min = np.float32(logodds(clamp_min))
+        self.l_max = np.float32(logodds(clamp_max))
+        self.l_occ = np.float32(logodds(occupancy_threshold))
+        big = np.int64(1) << 40
+        self.key_min = np.full(3, -big) if key_min is None else np.asarray(key_min, np.int64)
+        self.key_max = np.full(3, big) if key_max is None else np.asarray(key_max, np.int64)
+        self.bits = int(block_bits)
+        self.edge = 1 << self.bits
+        self.block_voxels = self.edge ** 3
+        self._rows: dict[tuple[int, int, int], int] = {}
+        self._keys = np.zeros((0, 3), np.int64)          # block index of each pool row
+        self._lo = np.zeros((0, self.block_voxels), np.float32)   # log-odds
+        self._known = np.zeros((0, self.block_voxels), bool)
+        # in-block offsets of a block's voxels, in the row-major order of a (e, e, e) block
+        e = self.edge
+        ii, jj, kk = np.meshgrid(np.arange(e), np.arange(e), np.arange(e), indexing="ij")
+        self._offsets = np.stack([ii.ravel(), jj.ravel(), kk.ravel()], axis=1)
+
+    # ---- queries -------------------------------------------------------------------------
+    @property
+    def n_blocks(self) -> int:
+        return len(self._rows)
+
+    def memory_bytes(self) -> int:
+        return self._lo[: self.n_blocks].nbytes + self._known[: self.n_blocks].nbytes
+
+    def key_of(self, points) -> np.ndarray:
+        return np.floor(np.asarray(points, float) / self.resolution).astype(np.int64)
+
+    def centre_of(self, keys) -> np.ndarray:
+        return (np.asarray(keys, float) + 0.5) * self.resolution
+
+    def log_odds(self, keys) -> np.ndarray:
+        """Log-odds at voxel keys (n, 3); NaN where the voxel was never observed."""
+        keys = np.asarray(keys, np.int64).reshape(-1, 3)
+        out = np.full(len(keys), np.nan, np.float32)
+        blk = keys >> self.bits
+        loc = keys & (self.edge - 1)
+        flat = (loc[:, 0] * self.edge + loc[:, 1]) * self.edge + loc[:, 2]
+        for i, b in enumerate(map(tuple, blk.tolist())):
+            row = self._rows.get(b)
+            if row is not None and self._known[row, flat[i]]:
+                out[i] = self._lo[row, flat[i]]
+        return out
+
+    def occupied_keys(self) -> np.ndarray:
+        """Keys (n, 3) of every occupied voxel (known and log-odds >= threshold)."""
+        n = self.n_blocks
+        occ = self._known[:n] & (self._lo[:n] >= self.l_occ)
+        rows, idx = np.nonzero(occ)
+        return (self._keys[rows] << self.bits) + self._offsets[idx]
+
+    def known_keys(self) -> np.ndarray:
+        n = self.n_blocks
+        rows, idx = np.nonzero(self._known[:n])
+        return (self._keys[rows] << self.bits) + self._offsets[idx]
+
+    # ---- update --------------------------------------------------------------------------
+    def ray_keys(self, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+        """Keys (n, 3) of every voxel each segment start[i] -> end[i] passes through.
+
+        Exact traversal like OctoMap's computeRayKeys (Amanatides-Woo), but vectorised and
+        unordered: the voxels crossed are the start voxel plus, for every voxel boundary plane
+        the segment crosses, the voxel it enters there. Order does not matter for a set update.
+        Unlike computeRayKeys the end voxel is included (callers override it with a hit).
+        """
+        return np.stack(self._ray_columns(start, end), axis=1)
+
+    def _ray_columns(self, start, end) -> list[np.ndarray]:
+        """ray_keys as three contiguous int64 columns (faster to index with than (n, 3))."""
+        s = np.asarray(start, float).reshape(-1, 3) / self.resolution   # in voxel units
+        e = np.asarray(end, float).reshape(-1, 3) / self.resolution
+        d = e - s
+        k0 = np.floor(s).astype(np.int64)
+        k1 = np.floor(e).astype(np.int64)
+        cols = [[k0[:, 0]], [k0[:, 1]], [k0[:, 2]]]
+        for a in range(3):
+            step = k1[:, a] - k0[:, a]
+            n = np.abs(step)
+            total = int(n.sum())
+            if total == 0:
+                continue
+            ray = np.repeat(np.arange(len(n)), n)
+            j = np.arange(total) - np.repeat(np.cumsum(n) - n, n)
+            up = step[ray] > 0
+            k0a = k0[ray, a]
+            plane = np.where(up, k0a + 1 + j, k0a - j)        # boundary index crossed
+            t = (plane - s[ray, a]) / d[ray, a]
+            for b in range(3):
+                if b == a:
+                    cols[b].append(np.where(up, plane, plane - 1))  # exact: voxel entered
+                else:
+                    cols[b].append(np.floor(s[ray, b] + t * d[ray, b]).astype(np.int64))
+        return [np.concatenate(c) for c in cols]
+
+    def insert_rays(self, origin, free_ends: np.ndarray, hits: np.ndarray) -> MapChange:
+        """One scan (eq 14): clear origin -> free_ends[i] for every ray, then +hit at hits.
+
+        free_ends (N, 3): where each ray's clearing stops (a hit point, a masked point or the
+        max-range point); hits (M, 3): returns that mark their voxel occupied. A voxel that
+        any hit of this scan falls into is not also cleared by this scan (OctoMap's
+        computeUpdate). Everything outside key_min..key_max is ignored.
+        """
+        origin = np.asarray(origin, float).reshape(1, 3)
+        free_ends = np.asarray(free_ends, float).reshape(-1, 3)
+        starts, stops = self._clip_segments(origin, free_ends)
+        hit = self.key_of(np.asarray(hits, float).reshape(-1, 3))
+        hit = hit[self._inside(hit)]
+        if not len(starts) and not len(hit):
+            return _no_change()
+
+        # Dedupe both sets in a dense block-aligned scratch box (hit overrides free). A
+        # segment's voxels lie in the key box of its end points, so those bound the scratch.
+        ends_keys = np.concatenate([self.key_of(starts), self.key_of(stops), hit])
+        base = (ends_keys.min(axis=0) >> self.bits) << self.bits
+        nb = ((ends_keys.max(axis=0) - base) >> self.bits) + 1
+        dims = nb * self.edge
+        mark = np.zeros(int(np.prod(dims)), np.uint8)
+        if len(starts):
+            kx, ky, kz = self._ray_columns(starts, stops)
+            flat = ((kx - base[0]) * dims[1] + (ky - base[1])) * dims[2] + (kz - base[2])
+            # clipped segments stay inside the box; guard the rounding at corners anyway
+            mark[np.clip(flat, 0, len(mark) - 1)] = _FREE
+        mark[self._flat(hit - base, dims)] = _HIT
+        e = self.edge
+        blocks = mark.reshape(nb[0], e, nb[1], e, nb[2], e).transpose(0, 2, 4, 1, 3, 5) \
+            .reshape(-1, self.block_voxels)
+        touched = np.flatnonzero(blocks.any(axis=1))
+        bi, bj, bk = np.unravel_index(touched, tuple(nb))
+        bkeys = np.stack([bi, bj, bk], axis=1) + (base >> self.bits)
+        rows = self._rows_for(bkeys)
+        m = blocks[touched]
+
+        lo = self._lo[rows]
+        known = self._known[rows]
+        was_occ = known & (lo >= self.l_occ)
+        lo += np.where(m == _HIT, self.l_hit, np.where(m == _FREE, self.l_miss, np.float32(0)))
+        np.clip(lo, self.l_min, self.l_max, out=lo)
+        now_known = known | (m > 0)
+        now_occ = now_known & (lo >= self.l_occ)
+        self._lo[rows] = lo
+        self._known[rows] = now_known
+
+        def keys_where(mask):
+            r, i = np.nonzero(mask)
+            return (bkeys[r] << self.bits) + self._offsets[i]
+
+        return MapChange(keys_where(now_occ & ~was_occ), keys_where(was_occ & ~now_occ),
+                         keys_where(now_known & ~known))
+
+    # ---- internals -----------------------------------------------------------------------
+    def _clip_segments(self, origin, ends):
+        """Clip segments origin -> ends to the stored box (slab method); drop those outside."""
+        lo = self.key_min * self.resolution
+        hi = (self.key_max + 1) * self.resolution
+        delta = ends - origin
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ta, tb = (lo - origin) / delta, (hi - origin) / delta
+        inside = (origin >= lo) & (origin < hi)
+        t_in = np.where(delta == 0, np.where(inside, -np.inf, np.inf), np.minimum(ta, tb))
+        t_out = np.where(delta == 0, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb))
+        t0 = np.maximum(t_in.max(axis=1), 0.0)
+        t1 = np.minimum(t_out.min(axis=1), 1.0)
+        ok = t0 < t1
+        shrink = 1e-9  # stay strictly inside the box at the clipped ends
+        t0, t1 = t0[ok] + shrink, t1[ok] - shrink
+        d = delta[ok]
+        return origin + t0[:, None] * d, origin + t1[:, None] * d
+
+    def _inside(self, keys):
+        return np.all((keys >= self.key_min) & (keys <= self.key_max), axis=1)
+
+    @staticmethod
+    def _flat(keys, dims):
+        return (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
+
+    def _rows_for(self, bkeys: np.ndarray) -> np.ndarray:
+        """Pool rows of blocks (n, 3), allocating the missing ones (zero log-odds, unknown)."""
+        rows = np.empty(len(bkeys), np.int64)
+        for i, b in enumerate(map(tuple, bkeys.tolist())):
+            row = self._rows.get(b)
+            if row is None:
+                row = len(self._rows)
+                if row >= len(self._lo):
+                    self._grow()
+                self._rows[b] = row
+                self._keys[row] = b
+            rows[i] = row
+        return rows
+
+    def _grow(self):
+        cap = max(16, 2 * len(self._lo))
+        lo = np.zeros((cap, self.block_voxels), np.float32)
+        known = np.zeros((cap, self.block_voxels), bool)
+        keys = np.zeros((cap, 3), np.int64)
+        n = len(self._lo)
+        lo[:n], known[:n], keys[:n] = self._lo, self._known, self._keys
+        self._lo, self._known, self._keys = lo, known, keys
+
+
+def _no_change() -> MapChange:
+    z = np.zeros((0, 3), np.int64)
+    return MapChange(z, z, z)
