@@ -25,7 +25,9 @@ Deviations from the paper (and why)
   horizon M (u_k = u_{M-1} for k >= M), as in eq 22-23.
 * Constraints (eq 25). u bounds from RobotParams (v_min..v_max, |w| <= w_max); Delta u bounds are
   the dynamic window of eq 10 per control period: |dv| <= acc_v dt, |dw| <= acc_w dt (symmetric,
-  like the DWA's window), Delta u_0 relative to the command applied last cycle.
+  like the DWA's window), Delta u_0 relative to the command applied last cycle. The world ramps
+  towards a command at acc_* when speeding up and brake_* when slowing down, so with brake_* >=
+  acc_* (the defaults are equal) every command this tracker sends is reached within one period.
 
 QP layout (why condensed)
 -------------------------
@@ -35,10 +37,9 @@ few numpy cumsums (no P-step matrix product chain). The constraint matrix (u bou
 differences) is constant; per cycle only the values of the dense 2M x 2M Hessian G'QG + R + S
 (upper triangle, written through a precomputed index map into OSQP's CSC data) and the vectors
 q, l, u change. Measured against the uncondensed layout (e and u as variables, the dynamics as
-equality rows, constant Hessian, 4P-2 changing constraint values): the condensed QP needs about
-half the OSQP iterations in closed loop (S-curve, P=20, M=10: ~12 vs ~17 per cycle warm) and,
-cold from standstill, 25 instead of 200 (max_iter), at a lower time per step.
-
+equality rows, constant Hessian, 4P-2 changing constraint values), P=20, M=10, same weights and
+eps 1e-3, 100 closed-loop S-curve cycles: 600 vs 1735 OSQP iterations; cold from standstill on
+the reference 25 vs 200 (max_iter, "solved inaccurate" -> fallback); p50 step 0.14 vs 0.17 ms.
 Warm start: the previous solution's inputs shifted by one step (the last one repeated), and the
 constraint duals shifted the same way.
 
@@ -320,6 +321,7 @@ class MpcTracker:
         h[:, 0] = np.cumsum(a * e_th_before + c[:, 0])
         h[:, 1] = np.cumsum(b * e_th_before + c[:, 1])
         h[:, 2] = e_th
+        self._h = h.ravel()                           # e at z = 0 (kept for tests)
         # Cost (eq 24 + S term): ||G z + h||_Q^2 + z' W z + linear terms; OSQP's 1/2 z'Pz + q'z.
         gq = G.T * self._q_diag
         hess = 2.0 * (gq @ G + self._w_u)
@@ -328,7 +330,7 @@ class MpcTracker:
         u_ref_sum[M - 1] = ref_u[M - 1:].sum(axis=0)
         q_u = self._q_s * u_ref_sum
         q_u[0] += self._q_r0 * u_prev                 # Delta u_0 = u_0 - u_prev
-        q = 2.0 * (gq @ h.ravel()) + q_u.ravel()
+        q = 2.0 * (gq @ self._h) + q_u.ravel()
         n = self._n
         self._l[n:n + 2] = u_prev - self._du_max      # Delta u_0 bounds (eq 25)
         self._u[n:n + 2] = u_prev + self._du_max

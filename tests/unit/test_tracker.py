@@ -5,8 +5,14 @@ import numpy as np
 import pytest
 
 from agv_agent.robot import RobotParams, unicycle_step, wrap_angle
-from agv_agent.tracker import (MpcParams, MpcTracker, TrackResult, control_effort,
-                               pad_reference)
+from agv_agent.tracker import (
+    MpcParams,
+    MpcTracker,
+    TrackResult,
+    control_effort,
+    pad_reference,
+    rollout_inputs,
+)
 
 DT = 0.1
 ROBOT = RobotParams()
@@ -115,9 +121,9 @@ def test_warm_start_reduces_iterations():
     warm = MpcTracker(MpcParams(warm_start=True), ROBOT, DT)
     cold = MpcTracker(MpcParams(warm_start=False), ROBOT, DT)
     *_, res_warm = closed_loop(warm, "s-curve", steps=100)
-    *_, res_cold = closed_loop(cold, "s-curve", steps=100)
+    closed_loop(cold, "s-curve", steps=100)
     assert warm.stats["iterations_total"] == sum(r.iterations for r, _ in res_warm)
-    # Measured: ~1700 warm vs ~2600 cold iterations over these 100 cycles.
+    # Measured: ~1130 warm vs ~1900 cold iterations over these 100 cycles.
     assert warm.stats["iterations_total"] < 0.8 * cold.stats["iterations_total"]
     assert warm.stats["fallbacks"] == cold.stats["fallbacks"] == 0
 
@@ -126,7 +132,7 @@ def test_warm_start_reduces_iterations():
                          ids=["max_iter", "time_limit"])
 def test_fallback_on_impossible_settings_respects_bounds(params):
     tracker = MpcTracker(params, ROBOT, DT)
-    pos_err, _, cmds, results = closed_loop(tracker, "s-curve", steps=30)
+    _, _, cmds, results = closed_loop(tracker, "s-curve", steps=30)
     assert all(r.fallback and not r.ok for r, _ in results)
     assert tracker.stats["fallbacks"] == 30
     assert_within_bounds(tracker, results)
@@ -186,3 +192,21 @@ def test_control_effort_sums_squared_input_changes():
     assert control_effort(np.array([[0.0, 0.0], [0.1, 0.2], [0.1, 0.0]])) == pytest.approx(
         0.01 + 0.04 + 0.04)
     assert control_effort(np.zeros((1, 2))) == 0.0
+
+
+def test_condensed_model_matches_eq8_to_first_order():
+    # The QP's prediction e = G z + h (built from cumsums) against the eq-8 rollout of perturbed
+    # inputs from a perturbed pose: the mismatch must shrink with the square of the perturbation.
+    tracker = MpcTracker(MpcParams(horizon=20, control_horizon=20), ROBOT, DT)
+    traj, u_ref = reference("s-curve", 20)
+    rng = np.random.default_rng(0)
+    du = rng.standard_normal(u_ref.shape)
+    errs = []
+    for scale in (1e-2, 1e-3):
+        pose = traj[0] + scale * np.array([1.0, -1.0, 2.0])
+        z = u_ref + scale * du
+        tracker._update(pose, u_ref[0], traj[1:], u_ref)
+        e_lin = (tracker._G @ z.ravel() + tracker._h).reshape(20, 3)
+        e_true = rollout_inputs(pose, z, DT) - traj[1:]
+        errs.append(np.abs(e_lin - e_true).max())
+    assert errs[0] < 1e-3 and errs[1] < errs[0] / 50, errs
