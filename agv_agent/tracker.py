@@ -70,8 +70,10 @@ class MpcParams:
     horizon: int = 20                        # P, prediction steps of one control period each
     control_horizon: int = 10                # M, free inputs; held constant after M
     q_weights: tuple[float, float, float] = (10.0, 10.0, 2.0)   # Q: x, y [1/m^2], theta [1/rad^2]
-    r_weights: tuple[float, float] = (1.0, 0.2)      # R: dv [s^2/m^2], dw [s^2/rad^2] (eq 24)
-    u_ref_weights: tuple[float, float] = (0.05, 0.02)  # S: v - v_ref, w - w_ref; 0 disables
+    r_weights: tuple[float, float] = (0.2, 0.05)     # R: dv [s^2/m^2], dw [s^2/rad^2] (eq 24)
+    # S: v - v_ref, w - w_ref; 0 disables. With R it sets how much of a DWA speed-up the tracker
+    # passes on in one cycle (~85% with these defaults; R = (1, 0.2), S ~ 0 passes ~55%).
+    u_ref_weights: tuple[float, float] = (0.5, 0.2)
     max_iter: int = 200                      # OSQP iterations before falling back
     # Wall-clock guard: a step slower than this falls back. 0 disables it (default) because it
     # makes lockstep runs depend on machine load; max_iter already bounds the work (~3 us/iter).

@@ -210,3 +210,21 @@ def test_condensed_model_matches_eq8_to_first_order():
         e_true = rollout_inputs(pose, z, DT) - traj[1:]
         errs.append(np.abs(e_lin - e_true).max())
     assert errs[0] < 1e-3 and errs[1] < errs[0] / 50, errs
+
+
+def test_runtime_style_reference_from_the_current_pose_is_followed():
+    # As the runtime uses it: every cycle the DWA's constant-(v, w) arc from the current pose,
+    # its v one window step above the last command. The tracker must pass the speed-up on (most
+    # of it: R trades it against Delta u) and settle on the DWA's own command.
+    from agv_agent.robot import rollout
+    tracker = MpcTracker(MpcParams(), ROBOT, DT)
+    pose, u_prev = np.zeros(3), np.zeros(2)
+    for _ in range(25):
+        v, w = min(0.5, u_prev[0] + ROBOT.acc_v * DT), 0.3
+        traj = rollout(pose, [v], [w], DT, 30)[0]
+        ref_p, ref_u = pad_reference(traj, np.tile([v, w], (30, 1)), 20)
+        res = tracker.step(pose, u_prev, ref_p, ref_u)
+        assert res.ok and res.v >= u_prev[0] + 0.7 * (v - u_prev[0]) - 1e-3   # solver eps
+        u_prev = np.array([res.v, res.w])
+        pose = np.array(unicycle_step(*pose, res.v, res.w, DT))
+    assert u_prev == pytest.approx([0.5, 0.3], abs=2e-3)
