@@ -37,9 +37,11 @@ few numpy cumsums (no P-step matrix product chain). The constraint matrix (u bou
 differences) is constant; per cycle only the values of the dense 2M x 2M Hessian G'QG + R + S
 (upper triangle, written through a precomputed index map into OSQP's CSC data) and the vectors
 q, l, u change. Measured against the uncondensed layout (e and u as variables, the dynamics as
-equality rows, constant Hessian, 4P-2 changing constraint values), P=20, M=10, same weights and
-eps 1e-3, 100 closed-loop S-curve cycles: 600 vs 1735 OSQP iterations; cold from standstill on
-the reference 25 vs 200 (max_iter, "solved inaccurate" -> fallback); p50 step 0.14 vs 0.17 ms.
+equality rows, constant Hessian, 4P-2 changing constraint values), P=20, M=10, R=(1, 0.2),
+S=(0.05, 0.02), eps 1e-3, 100 closed-loop S-curve cycles: 600 vs 1735 OSQP iterations; cold
+from standstill on the reference 25 vs 200 (max_iter, "solved inaccurate" -> fallback); p50
+step 0.14 vs 0.17 ms.
+
 Warm start: the previous solution's inputs shifted by one step (the last one repeated), and the
 constraint duals shifted the same way.
 

@@ -123,7 +123,7 @@ def test_warm_start_reduces_iterations():
     *_, res_warm = closed_loop(warm, "s-curve", steps=100)
     closed_loop(cold, "s-curve", steps=100)
     assert warm.stats["iterations_total"] == sum(r.iterations for r, _ in res_warm)
-    # Measured: ~1130 warm vs ~1900 cold iterations over these 100 cycles.
+    # Measured: ~875 warm vs ~1985 cold iterations over these 100 cycles.
     assert warm.stats["iterations_total"] < 0.8 * cold.stats["iterations_total"]
     assert warm.stats["fallbacks"] == cold.stats["fallbacks"] == 0
 
