@@ -35,8 +35,8 @@ class MapParams:
     sigma2_deg: float = 0.0            # eq 15 sigma_2, direction of the oblique shift [deg]
     prob_hit: float = 0.7              # P(occupied | return in the voxel)   (eq 14 L(n|z))
     prob_miss: float = 0.4             # P(occupied | ray passed through)
-    clamp_min: float = 0.12            # log-odds clamping, as probabilities
-    clamp_max: float = 0.97
+    clamp_min: float = 0.1192          # log-odds clamping as probabilities: OctoMap's -2.0 and
+    clamp_max: float = 0.971           #   3.5 in log-odds (often quoted as 0.12 / 0.97)
     occupancy_threshold: float = 0.5   # occupied when P >= this (eq 14 prior: unknown = 0.5)
     map_height: float = 1.0            # voxels above this height are not stored [m]
     clear_no_return: bool = True       # a pixel without return clears its ray to range_max

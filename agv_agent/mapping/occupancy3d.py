@@ -42,7 +42,7 @@ class OccupancyMap3D:
     """
 
     def __init__(self, resolution: float, prob_hit: float = 0.7, prob_miss: float = 0.4,
-                 clamp_min: float = 0.12, clamp_max: float = 0.97,
+                 clamp_min: float = 0.1192, clamp_max: float = 0.971,
                  occupancy_threshold: float = 0.5, key_min=None, key_max=None,
                  block_bits: int = 4):
         self.resolution = float(resolution)

@@ -77,13 +77,13 @@ def test_log_odds_update_and_clamping_use_octomap_values():
     assert m.log_odds(key)[0] == pytest.approx(logodds(0.7), abs=1e-6)
     for _ in range(20):
         m.insert_rays([0.05, 0.05, 0.25], p, p)
-    assert m.log_odds(key)[0] == pytest.approx(logodds(0.97), abs=1e-6)   # clamped
+    assert m.log_odds(key)[0] == pytest.approx(logodds(0.971), abs=1e-6)   # clamped
     behind = np.array([[2.05, 0.05, 0.25]])
     m.insert_rays([0.05, 0.05, 0.25], behind, EMPTY)                      # pass through
-    assert m.log_odds(key)[0] == pytest.approx(logodds(0.97) + logodds(0.4), abs=1e-6)
+    assert m.log_odds(key)[0] == pytest.approx(logodds(0.971) + logodds(0.4), abs=1e-6)
     for _ in range(30):
         m.insert_rays([0.05, 0.05, 0.25], behind, EMPTY)
-    assert m.log_odds(key)[0] == pytest.approx(logodds(0.12), abs=1e-6)
+    assert m.log_odds(key)[0] == pytest.approx(logodds(0.1192), abs=1e-6)
     assert len(m.occupied_keys()) == 0
 
 
