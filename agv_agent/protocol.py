@@ -1,8 +1,8 @@
 """The wire protocol: every key expression and every message schema, in one place (DESIGN §3).
 
 Both the world and the agents import this module; no other module builds a key string by hand.
-Payloads are msgpack maps that carry the schema version under "v". `decode` never raises on bad
-input: a payload that fails validation (not msgpack, wrong type, missing field, NaN/inf,
+Payloads are msgpack maps that carry the schema version under "ver" (not "v", which is the
+linear velocity of `cmd` and `state`, DESIGN §3). `decode` never raises on bad input: a payload that fails validation (not msgpack, wrong type, missing field, NaN/inf,
 out-of-range, oversized) is dropped, counted in a `DropCounter`, and `None` is returned.
 """
 from __future__ import annotations
@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import msgpack
 
 SCHEMA_VERSION = 1
+VERSION_KEY = "ver"
 DEFAULT_NS = "agv"
 MAX_PAYLOAD = 4 * 1024 * 1024          # bytes; a sense frame is ~10 kB, anything huge is hostile
 _MAX_ID_LEN = 64
@@ -168,6 +169,8 @@ SCHEMAS: dict[str, dict[str, F]] = {
         "mode": F("str", choices=MODES),
         "goal": F("floats", n=2, lo=-_BIG, hi=_BIG),
         "plan_ms": F("float", required=False, lo=0.0, hi=1e6),
+        # published before the run starts, to open routes to every peer; never planned with
+        "hello": F("bool", required=False),
     },
     # agent -> viewers
     "plan": {
@@ -215,7 +218,7 @@ SCHEMAS: dict[str, dict[str, F]] = {
         "pairs": F("any", required=False),
         "restart": F("bool", required=False),
     },
-    "config": {"agent": F("any"), "world": F("any")},
+    "config": {"agent": F("map"), "world": F("map")},
 }
 
 
@@ -279,10 +282,10 @@ def validate(msg_type: str, obj) -> dict:
     schema = SCHEMAS[msg_type]
     if not isinstance(obj, dict):
         raise ProtocolError(f"{msg_type}: payload is not a map")
-    if obj.get("v") != SCHEMA_VERSION:
-        raise ProtocolError(f"{msg_type}: schema version {obj.get('v')!r}, "
+    if obj.get(VERSION_KEY) != SCHEMA_VERSION:
+        raise ProtocolError(f"{msg_type}: schema version {obj.get(VERSION_KEY)!r}, "
                             f"expected {SCHEMA_VERSION}")
-    out = {"v": SCHEMA_VERSION}
+    out = {VERSION_KEY: SCHEMA_VERSION}
     for name, spec in schema.items():
         if name not in obj or obj[name] is None:
             if spec.required:
@@ -296,7 +299,7 @@ def validate(msg_type: str, obj) -> dict:
 
 def encode(msg_type: str, **fields) -> bytes:
     """Build, validate and pack a message. Raises ProtocolError: a bug in the sender."""
-    msg = validate(msg_type, {"v": SCHEMA_VERSION, **fields})
+    msg = validate(msg_type, {VERSION_KEY: SCHEMA_VERSION, **fields})
     return msgpack.packb(msg, use_bin_type=True)
 
 
@@ -305,7 +308,8 @@ def unpack(payload: bytes):
     if len(payload) > MAX_PAYLOAD:
         raise ProtocolError("payload too large")
     return msgpack.unpackb(payload, raw=False, strict_map_key=True, use_list=True,
-                           max_buffer_size=MAX_PAYLOAD)
+                           max_bin_len=MAX_PAYLOAD, max_str_len=MAX_PAYLOAD,
+                           max_array_len=200_000, max_map_len=100_000, max_ext_len=0)
 
 
 @dataclass
@@ -375,7 +379,7 @@ def json_schema(msg_type: str) -> dict:
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "title": f"agv.{msg_type}.v{SCHEMA_VERSION}",
         "type": "object",
-        "properties": {"v": {"const": SCHEMA_VERSION},
+        "properties": {VERSION_KEY: {"const": SCHEMA_VERSION},
                        **{name: conv(spec) for name, spec in schema.items()}},
-        "required": ["v"] + [n for n, s in schema.items() if s.required],
+        "required": [VERSION_KEY] + [n for n, s in schema.items() if s.required],
     }

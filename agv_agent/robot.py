@@ -29,6 +29,19 @@ class RobotParams:
     goal_tolerance: float = 0.15     # arrived when the centre is this close to the goal [m]
     motion_noise: float = 0.01       # std of wheel-speed noise as a fraction of speed (eq 1, xi)
 
+    def validate(self) -> None:
+        positive = ("radius", "height", "wheel_radius", "wheel_base", "v_max", "w_max", "acc_v",
+                    "acc_w", "brake_v", "brake_w", "goal_tolerance")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.ticks_per_rev < 1:
+            raise ValueError("ticks_per_rev must be >= 1")
+        if not self.v_min <= 0 <= self.v_max:
+            raise ValueError("need v_min <= 0 <= v_max")
+        if self.motion_noise < 0:
+            raise ValueError("motion_noise must be >= 0")
+
     def wheel_speeds(self, v: float, w: float) -> tuple[float, float]:
         """Body twist -> (left, right) wheel rim speeds (inverse of eq 3 and 5)."""
         half = 0.5 * self.wheel_base * w

@@ -23,7 +23,7 @@ import zenoh
 
 from agv_agent import protocol
 from agv_agent.protocol import DropCounter, Keys
-from world_sim.scenario import FaultSpec, Scenario, agent_config
+from world_sim.scenario import FaultSpec, Scenario, agent_config, obstacle_table
 from world_sim.sim import Event, WorldSim
 
 
@@ -35,6 +35,7 @@ class WorldOptions:
     step_timeout_s: float = 10.0           # lockstep: give up on a silent agent after this
     resend_s: float = 1.0                  # lockstep: resend a tick's sense after this
     linger_s: float = 0.3                  # after run_end, let the last messages drain
+    require: tuple[str, ...] = ()          # other liveliness names to wait for (e.g. recorder)
 
 
 @dataclass
@@ -44,6 +45,7 @@ class _Inbox:
     cond: threading.Condition = field(default_factory=threading.Condition)
     cmds: dict = field(default_factory=dict)          # id -> (tick, v, w)
     live: set = field(default_factory=set)
+    others: set = field(default_factory=set)          # live non-agent processes
     faults: queue.SimpleQueue = field(default_factory=queue.SimpleQueue)
     drops: DropCounter = field(default_factory=DropCounter)
 
@@ -75,14 +77,15 @@ class WorldNode:
             self.inbox.cond.notify_all()
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
-        agent = self.keys.agent_of(sample.key_expr)
-        if agent not in self.sim.bodies:
+        name = self.keys.agent_of(sample.key_expr)
+        if name is None:
             return
+        group = self.inbox.live if name in self.sim.bodies else self.inbox.others
         with self.inbox.cond:
             if sample.kind == zenoh.SampleKind.PUT:
-                self.inbox.live.add(agent)
+                group.add(name)
             else:
-                self.inbox.live.discard(agent)
+                group.discard(name)
             self.inbox.cond.notify_all()
 
     def _on_fault(self, sample: zenoh.Sample) -> None:
@@ -119,12 +122,12 @@ class WorldNode:
             if not self._wait_for_agents():
                 self._publish_event(Event("run_end", 0.0, detail={
                     "reason": "start_timeout",
-                    "missing": sorted(set(self.ids) - self.inbox.live)}))
+                    "missing": sorted((set(self.ids) - self.inbox.live)
+                                      | (set(self.opts.require) - self.inbox.others))}))
                 return 1
             self.started = True
-            self._publish_event(Event("start", 0.0, detail={
-                "scenario": self.sc.name, "seed": self.sc.seed, "mode": self.opts.mode,
-                "agents": self.ids}))
+            self._publish_event(Event("start", 0.0, detail=start_detail(self.sc,
+                                                                          self.opts.mode)))
             for e in self.sim.begin():
                 self._publish_event(e)
             reason = self._loop()
@@ -142,7 +145,8 @@ class WorldNode:
     def _wait_for_agents(self) -> bool:
         deadline = time.monotonic() + self.opts.start_timeout_s
         with self.inbox.cond:
-            while not self.stop.is_set() and set(self.ids) - self.inbox.live:
+            while not self.stop.is_set() and (set(self.ids) - self.inbox.live
+                                              or set(self.opts.require) - self.inbox.others):
                 left = deadline - time.monotonic()
                 if left <= 0:
                     return False
@@ -277,3 +281,20 @@ def run_world(scenario: Scenario, conf: zenoh.Config, opts: WorldOptions,
     with zenoh.open(conf) as session:
         return node.run(session)
 
+
+
+def start_detail(sc: Scenario, mode: str) -> dict:
+    """The `start` event: enough of the scenario that a log alone can be summarised and drawn."""
+    kinds = {a.kinds["planner"] for a in sc.agents}
+    return {
+        "scenario": sc.name, "seed": sc.seed, "mode": mode, "duration_s": sc.duration_s,
+        "planner": kinds.pop() if len(kinds) == 1 else "mixed",
+        "bounds": [sc.bounds.xmin, sc.bounds.ymin, sc.bounds.xmax, sc.bounds.ymax],
+        "comm_range": sc.comm_range,
+        "obstacles": [obstacle_table(o) for o in sc.obstacles],
+        "agents": [a.id for a in sc.agents],
+        "agents_info": {a.id: {"radius": a.robot.radius, "goal": list(a.goal),
+                               "start": list(a.start), "priority": a.priority,
+                               "goal_tolerance": a.robot.goal_tolerance,
+                               "kinds": dict(a.kinds)} for a in sc.agents},
+    }

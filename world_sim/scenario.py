@@ -31,7 +31,7 @@ RADIO_KINDS = ("sim", "real")
 SECTIONS = {
     "planner": ("agv_agent.planner", "PlannerParams"),
     "tracker": ("agv_agent.tracker", "MpcParams"),
-    "mapping": ("agv_agent.mapping", "MapParams"),
+    "mapping": ("agv_agent.mapping.camera_mapper", "MapParams"),
     "camera": ("world_sim.camera", "CameraParams"),
     "localisation": ("world_sim.localisation", "FixParams"),
 }

@@ -1,0 +1,185 @@
+"""One AGV's per-cycle logic: sense -> pose -> map -> plan -> track -> command. No I/O.
+
+`AgentBrain.step` takes a decoded sense message and the neighbour states the link layer allows,
+and returns everything the runtime publishes. The runtime (agv_agent.node) owns Zenoh; tests
+drive the brain directly.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from agv_agent.mapping.grid import DistanceField
+from agv_agent.odometry import Odometry
+from agv_agent.params import from_table
+from agv_agent.planner import PlannerParams, make_planner
+from agv_agent.planner.types import ARRIVED, STOPPED, NeighbourState, Plan, PlanContext
+from agv_agent.robot import RobotParams
+from agv_agent.tracker import MpcParams, MpcTracker, control_effort, pad_reference
+from world_sim.geometry import Bounds, rasterize
+from world_sim.scenario import obstacles_from_tables
+
+PRIOR_RESOLUTION = 0.05          # m; the prior map's grid
+
+
+@dataclass
+class StepOutput:
+    v: float
+    w: float
+    state: dict                  # fields of the `state` message
+    plan: Plan
+    mpc_predicted: np.ndarray | None
+    timings_ms: dict = field(default_factory=dict)
+
+
+@dataclass
+class Counters:
+    """What the agent reports in its `stats` message (and the launcher puts in summary.json)."""
+
+    cycles: int = 0
+    plan_ms: list = field(default_factory=list)
+    cycle_ms: list = field(default_factory=list)
+    mpc_solves: int = 0
+    mpc_fallbacks: int = 0
+    no_admissible: int = 0
+    effort: float = 0.0              # sum of ||du||^2 of the commands sent
+    tracking_error_sum: float = 0.0  # |pose - where the tracker's reference said to be|
+    tracking_error_n: int = 0
+    frames: int = 0
+    bad_frames: int = 0
+
+
+class AgentBrain:
+    def __init__(self, config: dict):
+        a, world = config["agent"], config["world"]
+        self.id = a["id"]
+        self.goal = np.array(a["goal"], dtype=float)
+        self.priority = int(a["priority"])
+        self.kinds = dict(a["kinds"])
+        self.robot = from_table(RobotParams, a["robot"], "robot")
+        sections = a["sections"]
+        self.dt = 1.0 / float(world["control_hz"])
+        self.comm_range = float(world["comm_range"])
+        self.sense_range = float(sections.get("camera", {}).get("range_max", 2.5))
+        self.planner = make_planner(self.kinds["planner"],
+                                    from_table(PlannerParams, sections["planner"], "planner"),
+                                    self.robot)
+        self.tracker = None
+        if self.kinds["tracker"] == "mpc":
+            self.tracker = MpcTracker(from_table(MpcParams, sections["tracker"], "tracker"),
+                                      self.robot, self.dt)
+        self.odometry = Odometry(self.robot, np.array(a["start"], dtype=float), dt=self.dt)
+        self.fix_weight = 0.3
+        self.bounds = Bounds(*world["bounds"])
+        obstacles = obstacles_from_tables(world["obstacles"])
+        self.mapper = None
+        if self.kinds["mapping"] == "camera":
+            from agv_agent.mapping.camera_mapper import CameraMapper, MapParams
+
+            self.mapper = CameraMapper(from_table(MapParams, sections["mapping"], "mapping"),
+                                       self.bounds, self.robot.radius)
+            self.field = self.mapper.field()
+        else:  # the floor plan, as a warehouse AGV is given it: static obstacles only
+            occ, origin = rasterize(obstacles, self.bounds, PRIOR_RESOLUTION)
+            self.field = DistanceField.from_occupancy(occ, origin, PRIOR_RESOLUTION)
+        self.u_prev = np.zeros(2)
+        self.prev_ref = None
+        self.counters = Counters()
+        self.last_plan: Plan | None = None
+
+    # ------------------------------------------------------------------
+    def step(self, sense: dict, neighbours: list[NeighbourState],
+             want_scores: bool = False) -> StepOutput:
+        t0 = time.perf_counter()
+        c = self.counters
+        c.cycles += 1
+        self.odometry.update(*sense["enc"])
+        if "fix" in sense:
+            self.odometry.fuse(np.array(sense["fix"]), self.fix_weight)
+        pose = np.asarray(self.odometry.pose, dtype=float)
+        v_now, w_now = self.odometry.velocity
+        if self.prev_ref is not None:
+            c.tracking_error_sum += float(np.hypot(*(pose[:2] - self.prev_ref[:2])))
+            c.tracking_error_n += 1
+
+        t_map = time.perf_counter()
+        if self.mapper is not None and sense.get("depth") is not None:
+            from agv_agent.depth_codec import decode_depth
+
+            depth = decode_depth(sense["depth"])
+            if depth is None:
+                c.bad_frames += 1
+            else:
+                c.frames += 1
+                others = np.array([[n.pose[0], n.pose[1], n.radius] for n in neighbours])
+                self.mapper.update(depth, sense["intrinsics"], pose, others.reshape(-1, 3))
+                self.field = self.mapper.field()
+        map_ms = (time.perf_counter() - t_map) * 1e3
+
+        ctx = PlanContext(pose=pose, v=v_now, w=w_now, goal=self.goal, field=self.field,
+                          t=sense["t"], dt=self.dt, agent_id=self.id, priority=self.priority,
+                          neighbours=neighbours, comm_range=self.comm_range,
+                          sense_range=self.sense_range, want_scores=want_scores)
+        t_plan = time.perf_counter()
+        plan = self.planner.plan(ctx)
+        plan_ms = (time.perf_counter() - t_plan) * 1e3
+        if plan.n_admissible == 0:
+            c.no_admissible += 1
+        if sense.get("halted"):
+            plan.mode = STOPPED
+
+        predicted = None
+        if plan.mode in (ARRIVED, STOPPED):
+            u = np.zeros(2)
+            self.prev_ref = None
+            if self.tracker is not None:
+                self.tracker.reset()
+        elif self.tracker is not None:
+            n = len(plan.trajectory)
+            ref_u = np.tile([plan.v, plan.w], (n, 1))
+            ref_p, ref_u = pad_reference(plan.trajectory, ref_u, self.tracker.params.horizon)
+            res = self.tracker.step(pose, self.u_prev, ref_p, ref_u)
+            c.mpc_solves += 1
+            c.mpc_fallbacks += int(res.fallback)
+            u = np.array([res.v, res.w])
+            predicted = res.predicted
+            self.prev_ref = ref_p[0]
+        else:
+            u = np.array([plan.v, plan.w])
+            self.prev_ref = plan.trajectory[0] if len(plan.trajectory) else None
+        c.effort += control_effort(np.stack([self.u_prev, u]))
+        self.u_prev = u
+        self.last_plan = plan
+
+        cycle_ms = (time.perf_counter() - t0) * 1e3
+        c.plan_ms.append(plan_ms)
+        c.cycle_ms.append(cycle_ms)
+        state = {
+            "id": self.id, "tick": sense["tick"], "t": sense["t"],
+            "pose": [float(pose[0]), float(pose[1]), float(math.remainder(pose[2], 2 * math.pi))],
+            "v": float(v_now), "w": float(w_now), "vd": [float(x) for x in plan.vd],
+            "radius": self.robot.radius, "priority": self.priority, "mode": plan.mode,
+            "goal": [float(self.goal[0]), float(self.goal[1])], "plan_ms": plan_ms,
+        }
+        return StepOutput(float(u[0]), float(u[1]), state, plan, predicted,
+                          {"plan_ms": plan_ms, "map_ms": map_ms, "cycle_ms": cycle_ms})
+
+    def stats(self) -> dict:
+        """Flat counters for the `stats` message."""
+        c = self.counters
+
+        def pct(xs, q):
+            return float(np.percentile(xs, q)) if xs else 0.0
+
+        return {
+            "cycles": c.cycles, "plan_ms_p50": pct(c.plan_ms, 50), "plan_ms_p99": pct(c.plan_ms, 99),
+            "cycle_ms_p50": pct(c.cycle_ms, 50), "cycle_ms_p99": pct(c.cycle_ms, 99),
+            "mpc_solves": c.mpc_solves, "mpc_fallbacks": c.mpc_fallbacks,
+            "no_admissible": c.no_admissible, "control_effort": c.effort,
+            "tracking_error_mean": (c.tracking_error_sum / c.tracking_error_n
+                                    if c.tracking_error_n else 0.0),
+            "frames": c.frames, "bad_frames": c.bad_frames,
+        }

@@ -1,0 +1,78 @@
+"""The agent's link layer: which neighbour states it may use, per the world's link table.
+
+The world decides who can hear whom (range r_c, blackouts, drops, partitions) and what a link
+suffers (loss probability, delay); this layer applies that to the states this agent received.
+Loss is decided by a hash of (seed, sender, receiver, tick), so a lockstep run loses the same
+messages every time. A neighbour that goes out of reach is not forgotten: its last state is
+kept and ages, and the planner treats old information conservatively.
+"""
+from __future__ import annotations
+
+import math
+import zlib
+from collections import deque
+from dataclasses import dataclass, field
+
+from agv_agent.planner.types import NeighbourState
+
+HISTORY = 64          # states kept per sender: enough for delays of several seconds at 10 Hz
+
+
+def lost(seed: int, tx: str, rx: str, tick: int, probability: float) -> bool:
+    """A deterministic Bernoulli draw for one message on one link."""
+    if probability <= 0.0:
+        return False
+    u = zlib.crc32(f"{seed}:{tx}:{rx}:{tick}".encode()) / 2**32
+    return u < probability
+
+
+@dataclass
+class LinkLayer:
+    me: str
+    seed: int
+    received: dict[str, deque] = field(default_factory=dict)   # sender -> states by tick
+    known: dict[str, dict] = field(default_factory=dict)       # sender -> last delivered
+    heard_from: set = field(default_factory=set)               # any message, hellos included
+    vanished: set = field(default_factory=set)                 # liveliness says gone
+
+    def receive(self, msg: dict) -> None:
+        """Store a validated state message (called from the subscriber thread, under a lock)."""
+        tx = msg["id"]
+        if tx == self.me:
+            return
+        self.heard_from.add(tx)
+        if msg.get("hello"):
+            return
+        q = self.received.setdefault(tx, deque(maxlen=HISTORY))
+        if q and msg["tick"] <= q[-1]["tick"]:
+            return  # duplicate or reordered: keep the newest
+        q.append(msg)
+
+    def newest_tick(self, tx: str) -> int:
+        q = self.received.get(tx)
+        return q[-1]["tick"] if q else -1
+
+    def deliver(self, tick: int, t: float, hear: dict, dt: float) -> list[NeighbourState]:
+        """The neighbour states usable at `tick`: through the link table, loss and delay."""
+        for tx, (loss, delay_ms) in hear.items():
+            q = self.received.get(tx)
+            if not q:
+                continue
+            newest_allowed = tick - 1 - math.ceil(delay_ms / 1000.0 / dt - 1e-9)
+            for msg in reversed(q):
+                if msg["tick"] > newest_allowed:
+                    continue
+                if lost(self.seed, tx, self.me, msg["tick"], loss):
+                    continue
+                old = self.known.get(tx)
+                if old is None or msg["tick"] > old["tick"]:
+                    self.known[tx] = msg
+                break
+        return [to_neighbour(m, t) for tx, m in sorted(self.known.items())]
+
+
+def to_neighbour(m: dict, now: float) -> NeighbourState:
+    return NeighbourState(
+        id=m["id"], pose=tuple(m["pose"]), v=m["v"], w=m["w"], vd=tuple(m["vd"]),
+        radius=m["radius"], priority=m["priority"], mode=m["mode"], goal=tuple(m["goal"]),
+        age_s=max(0.0, now - m["t"]))

@@ -1,0 +1,250 @@
+"""The agent process: one AGV, its own Zenoh session, `AgentBrain` at the control rate.
+
+Keys (agv_agent.protocol.Keys):
+  queries    sim/{id}/config          (so a remote agent needs only its id)
+  subscribes sim/{id}/sense, fleet/*/state, sim/events, liveliness alive/*
+  publishes  sim/{id}/cmd, fleet/{id}/state, fleet/{id}/plan (only while someone listens),
+             fleet/{id}/stats, liveliness alive/{id}
+
+Start-up: after its subscribers are declared the agent says hello (a state flagged `hello`)
+until it has heard every other agent, and only then declares its liveliness token; the world
+starts when all tokens are up, so every peer route exists before tick 0. Each tick it waits
+(bounded) for the previous tick's state of every sender its sense row lists, which makes
+lockstep runs reproducible. When the world goes silent it commands zero and, after a bounded
+wait, exits.
+"""
+from __future__ import annotations
+
+import queue
+import sys
+import threading
+import time
+from dataclasses import dataclass
+
+import zenoh
+
+from agv_agent import protocol
+from agv_agent.brain import AgentBrain
+from agv_agent.link import LinkLayer
+from agv_agent.protocol import DropCounter, Keys
+
+
+@dataclass
+class AgentOptions:
+    agent_id: str
+    ns: str = protocol.DEFAULT_NS
+    config_timeout_s: float = 60.0      # how long to look for the world at start
+    hello_timeout_s: float = 20.0       # how long to wait to hear every peer before joining
+    peer_wait_s: float = 2.0            # lockstep: wait this long for a neighbour's state
+    sense_timeout_s: float = 1.0        # no sense for this long: command zero (brake)
+    world_timeout_s: float = 15.0       # no sense for this long: the world is gone, exit
+    stats_every_s: float = 1.0          # sim time between stats messages
+
+
+class ConfigError(RuntimeError):
+    """The world does not know this agent id (exit 2)."""
+
+
+class AgentNode:
+    def __init__(self, opts: AgentOptions, stop: threading.Event):
+        self.opts = opts
+        self.keys = Keys(opts.ns)
+        self.stop = stop
+        self.drops = DropCounter()
+        self.senses: queue.Queue = queue.Queue()
+        self.cond = threading.Condition()
+        self.run_ended = threading.Event()
+        self.link: LinkLayer | None = None
+        self.brain: AgentBrain | None = None
+
+    # ------------------------------------------------------------ callbacks (zenoh threads)
+    def _on_sense(self, sample: zenoh.Sample) -> None:
+        msg = protocol.decode("sense", sample.payload.to_bytes(), self.drops)
+        if msg is not None:
+            self.senses.put(msg)
+
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        msg = protocol.decode("state", sample.payload.to_bytes(), self.drops)
+        if msg is None:
+            return
+        if self.keys.agent_of(sample.key_expr) != msg["id"]:
+            self.drops.dropped["state_id_mismatch"] += 1   # a state must come from its own key
+            return
+        with self.cond:
+            if self.link is not None:
+                self.link.receive(msg)
+            self.cond.notify_all()
+
+    def _on_event(self, sample: zenoh.Sample) -> None:
+        msg = protocol.decode("events", sample.payload.to_bytes(), self.drops)
+        if msg is not None and msg["kind"] == "run_end":
+            self.run_ended.set()
+            self.senses.put(None)   # wake the main loop
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        agent = self.keys.agent_of(sample.key_expr)
+        with self.cond:
+            if self.link is not None and agent:
+                if sample.kind == zenoh.SampleKind.DELETE:
+                    self.link.vanished.add(agent)
+                else:
+                    self.link.vanished.discard(agent)
+
+    # ------------------------------------------------------------ lifecycle
+    def fetch_config(self, session: zenoh.Session) -> dict:
+        deadline = time.monotonic() + self.opts.config_timeout_s
+        key = self.keys.config(self.opts.agent_id)
+        while not self.stop.is_set() and time.monotonic() < deadline:
+            for reply in session.get(key, timeout=1.0):
+                if reply.ok is not None:
+                    cfg = protocol.decode("config", reply.ok.payload.to_bytes(), self.drops)
+                    if cfg is not None:
+                        return cfg
+                else:
+                    raise ConfigError(reply.err.payload.to_bytes().decode(errors="replace"))
+            self.stop.wait(0.2)
+        raise TimeoutError(f"no world answered {key} within {self.opts.config_timeout_s:.0f} s "
+                           "(is the world running, and do --connect/--ns match?)")
+
+    def run(self, session: zenoh.Session) -> int:
+        k, me = self.keys, self.opts.agent_id
+        config = self.fetch_config(session)
+        if self.stop.is_set():
+            return 0
+        world = config["world"]
+        self.lockstep = world.get("mode", "lockstep") == "lockstep"
+        self.brain = AgentBrain(config)
+        with self.cond:
+            self.link = LinkLayer(me, int(world["seed"]))
+        pub_cmd = session.declare_publisher(k.cmd(me))
+        pub_state = session.declare_publisher(k.state(me))
+        pub_plan = session.declare_publisher(k.plan(me))
+        pub_stats = session.declare_publisher(k.stats(me))
+        subs = [session.declare_subscriber(k.sense(me), self._on_sense),
+                session.declare_subscriber(k.all_states, self._on_state),
+                session.declare_subscriber(k.events, self._on_event),
+                session.liveliness().declare_subscriber(k.all_alive, self._on_alive)]
+        peers = set(world["agents"]) - {me}
+        self._hello(pub_state, peers, config)
+        token = session.liveliness().declare_token(k.alive(me))
+        try:
+            return self._loop(pub_cmd, pub_state, pub_plan, pub_stats, config)
+        finally:
+            self._publish_stats(pub_stats, final=True)
+            token.undeclare()
+            for s in subs:
+                s.undeclare()
+
+    def _hello(self, pub_state, peers: set, config: dict) -> None:
+        a = config["agent"]
+        hello = protocol.encode(
+            "state", id=a["id"], tick=0, t=0.0, pose=list(a["start"]), v=0.0, w=0.0,
+            vd=[0.0, 0.0, 0.0, 0.0], radius=a["robot"]["radius"], priority=a["priority"],
+            mode="stopped", goal=list(a["goal"]), hello=True)
+        deadline = time.monotonic() + self.opts.hello_timeout_s
+        while not self.stop.is_set():
+            pub_state.put(hello)
+            with self.cond:
+                missing = peers - self.link.heard_from
+                if not missing:
+                    break
+                if time.monotonic() > deadline or config["world"].get("rejoin"):
+                    print(f"{a['id']}: joining without hearing {sorted(missing)}",
+                          file=sys.stderr)
+                    break
+                self.cond.wait(0.1)
+        self._hello_msg = hello
+
+    def _loop(self, pub_cmd, pub_state, pub_plan, pub_stats, config) -> int:
+        last_tick, last_cmd = -1, None
+        last_sense_wall = time.monotonic()
+        braked = False
+        next_stats_t = 0.0
+        dt = self.brain.dt
+        while not self.stop.is_set() and not self.run_ended.is_set():
+            try:
+                sense = self.senses.get(timeout=0.1)
+            except queue.Empty:
+                sense = None
+                if last_tick < 0:          # still waiting for tick 0: keep routes warm
+                    pub_state.put(self._hello_msg)
+            if sense is None:
+                silent = time.monotonic() - last_sense_wall
+                if silent > self.opts.sense_timeout_s and last_tick >= 0 and not braked:
+                    pub_cmd.put(protocol.encode("cmd", tick=last_tick, v=0.0, w=0.0))
+                    braked = True
+                if silent > self.opts.world_timeout_s:
+                    print(f"{self.opts.agent_id}: world silent for {silent:.0f} s, exiting",
+                          file=sys.stderr)
+                    return 1
+                continue
+            last_sense_wall = time.monotonic()
+            braked = False
+            if sense["tick"] <= last_tick:       # the world resent a tick: answer it again
+                if sense["tick"] == last_tick and last_cmd is not None:
+                    pub_cmd.put(last_cmd)
+                continue
+            neighbours = self._neighbours(sense, dt)
+            want = pub_plan.matching_status.matching
+            out = self.brain.step(sense, neighbours, want_scores=want)
+            pub_state.put(protocol.encode("state", **out.state))
+            if want:
+                pub_plan.put(self._plan_message(sense, out))
+            last_tick = sense["tick"]
+            last_cmd = protocol.encode("cmd", tick=last_tick, v=out.v, w=out.w)
+            pub_cmd.put(last_cmd)
+            if sense["t"] >= next_stats_t:
+                self._publish_stats(pub_stats, tick=last_tick, t=sense["t"])
+                next_stats_t = sense["t"] + self.opts.stats_every_s
+        return 0
+
+    def _neighbours(self, sense: dict, dt: float):
+        tick, hear = sense["tick"], sense["hear"]
+        with self.cond:
+            if self.lockstep and tick > 0:
+                deadline = time.monotonic() + self.opts.peer_wait_s
+                while any(self.link.newest_tick(tx) < tick - 1 for tx in hear):
+                    left = deadline - time.monotonic()
+                    if left <= 0 or self.stop.is_set():
+                        self.drops.dropped["peer_wait_timeout"] += 1
+                        break
+                    self.cond.wait(left)
+            return self.link.deliver(tick, sense["t"], hear, dt)
+
+    def _plan_message(self, sense: dict, out) -> bytes:
+        plan = out.plan
+        fields = {"id": self.opts.agent_id, "tick": sense["tick"], "t": sense["t"],
+                  "traj": plan.trajectory[:, :3].tolist()}
+        if out.mpc_predicted is not None:
+            fields["mpc"] = out.mpc_predicted[:, :3].tolist()
+        if plan.samples is not None:
+            fields["samples"] = plan.samples.tolist()
+        if plan.scores:
+            fields["scores"] = {k: v.tolist() for k, v in plan.scores.items()}
+        if plan.rejected:
+            fields["rejected"] = {k: int(v) for k, v in plan.rejected.items()}
+        return protocol.encode("plan", **fields)
+
+    def _publish_stats(self, pub, tick=None, t=None, final=False) -> None:
+        if self.brain is None:
+            return
+        counters = dict(self.brain.stats())
+        counters["dropped"] = self.drops.total()
+        for key, n in self.drops.dropped.items():
+            counters[f"dropped_{key}"] = n
+        pub.put(protocol.encode("stats", id=self.opts.agent_id,
+                                tick=tick if tick is not None else max(0, self.brain.counters.cycles),
+                                t=t if t is not None else 0.0, counters=counters, final=final))
+
+
+def run_agent(opts: AgentOptions, conf: zenoh.Config, stop: threading.Event) -> int:
+    node = AgentNode(opts, stop)
+    with zenoh.open(conf) as session:
+        try:
+            return node.run(session)
+        except ConfigError as exc:
+            print(f"agent {opts.agent_id}: {exc}", file=sys.stderr)
+            return 2
+        except TimeoutError as exc:
+            print(f"agent {opts.agent_id}: {exc}", file=sys.stderr)
+            return 1

@@ -1,0 +1,105 @@
+"""Every message round-trips; malformed payloads are dropped and counted, never raised."""
+import math
+
+import msgpack
+import numpy as np
+import pytest
+
+from agv_agent import protocol
+from agv_agent.protocol import SCHEMA_VERSION, VERSION_KEY, DropCounter, Keys
+
+GOOD = {
+    "sense": dict(tick=3, t=0.3, enc=[10, -4], hear={"agv2": [0.0, 0.0]}, fix=[1.0, 2.0, 0.1],
+                  depth=b"\x89PNG", intrinsics={"fx": 50.0}, halted=False),
+    "cmd": dict(tick=3, v=0.5, w=-0.2),
+    "state": dict(id="agv1", tick=3, t=0.3, pose=[1.0, 2.0, 0.5], v=0.4, w=0.0,
+                  vd=[0.3, 0.5, -0.3, 0.3], radius=0.2, priority=1, mode="driving",
+                  goal=[0.0, 0.0], plan_ms=1.2),
+    "plan": dict(id="agv1", tick=3, t=0.3, traj=[[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]],
+                 scores={"heading": [0.1, 0.2]}, rejected={"v_a": 3}),
+    "stats": dict(id="agv1", tick=3, t=0.3, counters={"cycles": 3.0}),
+    "links": dict(tick=1, t=0.1, hear={"agv1": {"agv2": [0.3, 100.0]}}),
+    "events": dict(tick=1, t=0.1, kind="collision", a="agv1", b="obstacle", xy=[1.0, 1.0]),
+    "truth": dict(tick=1, t=0.1, agents={"agv1": [0.0, 0.0, 0.0, 0.0, 0.0]},
+                  sub={"agv1": [[0.0, 0.0, 0.0]]}),
+    "faults": dict(kind="blackout", agents=["agv1"], duration=2.0),
+    "config": dict(agent={"id": "agv1"}, world={"seed": 0}),
+}
+
+
+def test_every_schema_has_an_example():
+    assert set(GOOD) == set(protocol.SCHEMAS)
+
+
+@pytest.mark.parametrize("msg_type", sorted(GOOD))
+def test_round_trip(msg_type):
+    payload = protocol.encode(msg_type, **GOOD[msg_type])
+    out = protocol.decode(msg_type, payload)
+    assert out is not None and out[VERSION_KEY] == SCHEMA_VERSION
+    for k, v in GOOD[msg_type].items():
+        assert out[k] == v
+
+
+@pytest.mark.parametrize("msg_type", sorted(GOOD))
+def test_json_schema_is_an_object_schema(msg_type):
+    s = protocol.json_schema(msg_type)
+    assert s["type"] == "object" and VERSION_KEY in s["required"]
+
+
+def _bad_payloads(msg_type):
+    good = protocol.encode(msg_type, **GOOD[msg_type])
+    rng = np.random.default_rng(0)
+    yield b""
+    yield good[: len(good) // 2]                              # truncated
+    yield bytes(rng.integers(0, 256, 200, dtype=np.uint8))    # random bytes
+    yield msgpack.packb([1, 2, 3])                            # not a map
+    yield msgpack.packb({**GOOD[msg_type], VERSION_KEY: 99})          # wrong version
+    fields = {**GOOD[msg_type], VERSION_KEY: SCHEMA_VERSION}
+    first = next(iter(GOOD[msg_type]))
+    yield msgpack.packb({k: v for k, v in fields.items() if k != first})  # missing field
+    yield msgpack.packb({**fields, first: [{"nested": "wrong type"}]})
+
+
+@pytest.mark.parametrize("msg_type", sorted(GOOD))
+def test_malformed_is_dropped_and_counted(msg_type):
+    drops = DropCounter()
+    bad = list(_bad_payloads(msg_type))
+    for payload in bad:
+        assert protocol.decode(msg_type, payload, drops) is None
+    assert drops.dropped[msg_type] == len(bad)
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, 1e300])
+def test_non_finite_and_out_of_range_numbers_are_rejected(value):
+    fields = dict(GOOD["cmd"], v=value)
+    payload = msgpack.packb({VERSION_KEY: SCHEMA_VERSION, **fields})
+    drops = DropCounter()
+    assert protocol.decode("cmd", payload, drops) is None
+    assert drops.total() == 1
+
+
+def test_state_with_hostile_id_is_rejected():
+    for bad_id in ["agv/1", "*", "a" * 100, ""]:
+        payload = msgpack.packb({VERSION_KEY: SCHEMA_VERSION, **dict(GOOD["state"], id=bad_id)})
+        assert protocol.decode("state", payload) is None
+
+
+def test_oversized_payload_is_rejected_before_unpacking():
+    drops = DropCounter()
+    assert protocol.decode("sense", b"\x00" * (protocol.MAX_PAYLOAD + 1), drops) is None
+    assert drops.total() == 1
+
+
+def test_encode_refuses_invalid_message():
+    with pytest.raises(protocol.ProtocolError):
+        protocol.encode("cmd", tick=1, v=math.nan, w=0.0)
+
+
+def test_keys_are_built_and_parsed_in_one_place():
+    k = Keys("fleetA")
+    assert k.state("agv1") == "fleetA/fleet/agv1/state"
+    assert k.agent_of(k.cmd("agv7")) == "agv7"
+    assert k.agent_of(k.alive("world")) == "world"
+    assert k.message_type(k.sense("agv1")) == "sense"
+    assert k.message_type(k.truth) == "truth"
+    assert k.message_type("other/sim/truth") is None

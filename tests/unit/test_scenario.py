@@ -1,0 +1,103 @@
+"""Scenario loading: built-ins are valid; every bad input names the file and the key path."""
+import math
+
+import pytest
+
+from world_sim.scenario import ScenarioError, builtin_names, load_scenario
+
+BASE = """
+name = "t"
+[world]
+bounds = [0.0, 0.0, 10.0, 10.0]
+[[obstacles]]
+type = "cylinder"
+center = [5.0, 5.0]
+radius = 0.5
+[[agents]]
+id = "a1"
+start = [1.0, 1.0]
+goal = [9.0, 9.0]
+"""
+
+
+def _load(tmp_path, text):
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    return load_scenario(str(p))
+
+
+def test_builtins_load():
+    names = builtin_names()
+    for required in ("paper-random", "paper-corridor", "paper-crossroad",
+                     "corridor-single-lane", "crossroad-single-lane"):
+        assert required in names
+    for n in names:
+        sc = load_scenario(n)
+        assert sc.agents and sc.name == n
+
+
+def test_paper_coordinates_are_exact():
+    sc = load_scenario("paper-random")
+    centres = sorted(o.center for o in sc.obstacles)
+    assert centres == sorted([(0, 2), (2, 4), (2, 5), (4, 2), (5, 4), (5, 6), (5, 9), (7, 9),
+                              (8, 8), (8, 9)])
+    assert [a.start[:2] for a in sc.agents] == [(10, 8), (9, 10), (7, 8)]
+    assert [a.goal for a in sc.agents] == [(0, 0), (4, 0), (2, 0)]
+
+
+def test_single_lane_variants_cannot_fit_two_agvs_side_by_side():
+    sc = load_scenario("corridor-single-lane")
+    width = 5.75 - 4.25
+    assert all(2 * 2 * a.robot.radius > width for a in sc.agents[:1])
+
+
+def test_yaw_defaults_to_facing_the_goal(tmp_path):
+    sc = _load(tmp_path, BASE)
+    assert math.isclose(sc.agents[0].start[2], math.pi / 4)
+
+
+@pytest.mark.parametrize("edit, key", [
+    (lambda s: "bogus = 1\n" + s, "bogus"),
+    (lambda s: s + "bogus = 1\n", "agents[0].bogus"),
+    (lambda s: s.replace('radius = 0.5', 'radius = "big"'), "obstacles[0].radius"),
+    (lambda s: s.replace('goal = [9.0, 9.0]', ''), "agents[0].goal"),
+    (lambda s: s.replace('start = [1.0, 1.0]', 'start = [5.0, 5.2]'), "agents[0].start"),
+    (lambda s: s.replace('start = [1.0, 1.0]', 'start = [-3.0, 1.0]'), "agents[0].start"),
+    (lambda s: s + '\n[[agents]]\nid = "a2"\nstart = [1.1, 1.0]\ngoal = [2.0, 8.0]\n',
+     "agents[1].start"),
+    (lambda s: s + '\n[[agents]]\nid = "a1"\nstart = [3.0, 1.0]\ngoal = [2.0, 8.0]\n',
+     "agents[1].id"),
+    (lambda s: s.replace('type = "cylinder"', 'type = "sphere"'), "obstacles[0].type"),
+    (lambda s: s + "\n[robot]\nradius = -1\n", "robot"),
+    (lambda s: s + "\n[robot]\nwheel_size = 1\n", "robot.wheel_size"),
+    (lambda s: s + "\n[planner]\nkind = \"magic\"\n", "planner.kind"),
+    (lambda s: s.replace('id = "a1"', 'id = "a/1"'), "agents[0].id"),
+    (lambda s: s + '\n[[faults]]\nat = 1.0\nkind = "blackout"\nagents = ["nobody"]\n',
+     "faults[0].agents[0]"),
+])
+def test_bad_input_names_file_and_key(tmp_path, edit, key):
+    with pytest.raises(ScenarioError) as exc:
+        _load(tmp_path, edit(BASE))
+    msg = str(exc.value)
+    assert "bad.toml" in msg and f": {key}" in msg and "\n" not in msg
+
+
+def test_not_toml(tmp_path):
+    with pytest.raises(ScenarioError, match="bad.toml: not valid TOML"):
+        _load(tmp_path, "this is [not toml")
+
+
+def test_unknown_name():
+    with pytest.raises(ScenarioError, match="no such file or built-in"):
+        load_scenario("no-such-scenario")
+
+
+def test_overrides_apply_to_every_agent():
+    sc = load_scenario("paper-random").with_overrides(seed=7, planner="baseline")
+    assert sc.seed == 7 and all(a.kinds["planner"] == "baseline" for a in sc.agents)
+
+
+def test_per_agent_section_override(tmp_path):
+    text = BASE.replace('goal = [9.0, 9.0]', 'goal = [9.0, 9.0]\ntracker = {kind = "none"}')
+    sc = _load(tmp_path, text)
+    assert sc.agents[0].kinds["tracker"] == "none"

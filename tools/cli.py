@@ -1,0 +1,233 @@
+"""`agv-fleet`: every command of the toolkit. Parsing only; each command's work lives in its
+module, behind a `main(...)` that takes plain values (so tests call it without a shell).
+
+Exit codes: 0 done, 1 internal failure, 2 bad input (scenario, flags), 130 interrupted.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import json
+import sys
+import threading
+from pathlib import Path
+
+BENCHES = {  # name -> module under agv_tools.bench
+    "planner": "planner", "lockstep": "lockstep", "mpc": "mpc", "perception": "perception",
+    "recorder": "recorder", "fleet": "fleet",
+}
+# commands whose module provides add_arguments(parser) and main(args) -> int
+PLUGIN_COMMANDS = {
+    "record": ("recorder_cli", "record fleet traffic to an MCAP file"),
+    "replay": ("replay", "re-publish a recorded MCAP log onto Zenoh"),
+    "view": ("viewer", "convert an MCAP log to a rerun recording (.rrd)"),
+    "summarize": ("summarize", "recompute summary.json from an MCAP log"),
+    "export": ("foxglove", "export an MCAP log that Foxglove opens (JSON channels)"),
+    "eval": ("evaluate", "batch evaluation: baseline vs improved, random suites, dropouts"),
+    "inject": ("inject", "inject a fault into a running fleet"),
+    "router": ("router", "run a Zenoh router (rendezvous for clients on a LAN)"),
+}
+
+
+def _scenario_or_exit(arg: str, **overrides):
+    from world_sim.scenario import ScenarioError, load_scenario, warn
+
+    try:
+        sc = load_scenario(arg)
+    except ScenarioError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+    warn(sc)
+    return sc.with_overrides(**overrides)
+
+
+def _add_kind_flags(p: argparse.ArgumentParser) -> None:
+    from world_sim.scenario import MAP_KINDS, PLANNER_KINDS, RADIO_KINDS, TRACKER_KINDS
+
+    p.add_argument("--planner", choices=PLANNER_KINDS,
+                   help="DWA variant for every AGV (default: the scenario's, else improved)")
+    p.add_argument("--tracker", choices=TRACKER_KINDS,
+                   help="mpc: track the DWA plan with the OSQP MPC; none: drive the DWA command")
+    p.add_argument("--map", choices=MAP_KINDS, dest="map_kind",
+                   help="camera: build the map from the depth camera; prior: the floor plan")
+    p.add_argument("--seed", type=int, help="override the scenario seed")
+    p.add_argument("--radio", choices=RADIO_KINDS,
+                   help="sim: range-limited simulated link (default); real: no filter")
+
+
+def _overrides(args) -> dict:
+    return dict(seed=args.seed, radio=args.radio, planner=args.planner, tracker=args.tracker,
+                mapping=args.map_kind)
+
+
+# ------------------------------------------------------------------------- commands
+def cmd_scenarios(args) -> int:
+    from world_sim.scenario import ScenarioError, builtin_names, load_scenario
+
+    for name in builtin_names():
+        try:
+            sc = load_scenario(name)
+            print(f"{name:<24} {len(sc.agents):>2} AGVs  {sc.description}")
+        except ScenarioError as exc:
+            print(f"{name:<24} BROKEN: {exc}")
+    return 0
+
+
+def cmd_run(args) -> int:
+    from agv_tools.launcher import RunOptions, install_stop_handlers, print_table, run_fleet
+
+    sc = _scenario_or_exit(args.scenario, **_overrides(args))
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    opts = RunOptions(scenario_arg=args.scenario, out=Path(args.out), ns=args.ns,
+                      realtime=args.realtime, seed=args.seed, planner=args.planner,
+                      tracker=args.tracker, map=args.map_kind, radio=args.radio,
+                      record=not args.no_record, rerun=args.rerun, quiet=args.quiet)
+    code, summary = run_fleet(sc, opts, stop)
+    if summary is not None and not args.quiet:
+        print_table(summary, Path(args.out))
+    return code
+
+
+def cmd_world(args) -> int:
+    from agv_agent.transport import config_from_args
+    from agv_tools.launcher import install_stop_handlers
+    from world_sim.node import WorldOptions, run_world
+
+    sc = _scenario_or_exit(args.scenario, **_overrides(args))
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    opts = WorldOptions(ns=args.ns, mode="realtime" if args.realtime else "lockstep",
+                        start_timeout_s=args.start_timeout, step_timeout_s=args.step_timeout,
+                        require=tuple(args.require))
+    return run_world(sc, config_from_args(args), opts, stop)
+
+
+def cmd_agent(args) -> int:
+    from agv_agent.node import AgentOptions, run_agent
+    from agv_agent.protocol import valid_agent_id
+    from agv_agent.transport import config_from_args
+    from agv_tools.launcher import install_stop_handlers
+
+    if not valid_agent_id(args.id):
+        print(f"error: --id {args.id!r}: letters, digits, '-' and '_' only", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    opts = AgentOptions(agent_id=args.id, ns=args.ns, config_timeout_s=args.config_timeout,
+                        world_timeout_s=args.world_timeout)
+    return run_agent(opts, config_from_args(args), stop)
+
+
+def cmd_bench(args) -> int:
+    result = args.bench_module.run(args)
+    print(json.dumps(result))
+    return 0
+
+
+# ------------------------------------------------------------------------- parser
+def _optional_module(name: str):
+    """A command's module, or None while it is not part of this build."""
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        if exc.name == name:
+            return None
+        raise
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The whole CLI. Plugin and bench modules are imported only when their command is the one
+    being run (or for the top-level help), so `agent` and `world` start quickly."""
+    from agv_agent.transport import add_zenoh_arguments
+
+    words = [w for w in (argv if argv is not None else sys.argv[1:]) if not w.startswith("-")]
+    command = words[0] if words else None
+
+    parser = argparse.ArgumentParser(
+        prog="agv-fleet",
+        description="Decentralised multi-AGV fleet: one process per AGV (improved DWA + MPC), "
+                    "one world process, Zenoh in between.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("scenarios", help="list the built-in scenarios")
+    p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser("run", help="run a scenario: world + one process per AGV, then summarise",
+                       description="Start the world and one agent process per AGV on loopback, "
+                                   "show progress, and write DIR/summary.json, DIR/fleet.mcap "
+                                   "and DIR/trajectories.png. Exit 0 when the run completed "
+                                   "(whatever its outcome), 2 on bad input, 1 on failure.")
+    p.add_argument("scenario", help="built-in name (see `agv-fleet scenarios`) or a TOML path")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--realtime", action="store_true",
+                   help="run on the wall clock instead of lockstep")
+    p.add_argument("--ns", default="agv", help="key prefix (default: agv)")
+    p.add_argument("--no-record", action="store_true", help="do not write fleet.mcap")
+    p.add_argument("--rerun", metavar="DEST",
+                   help="stream live to rerun: a .rrd path, or 'spawn'/'connect' for a viewer")
+    p.add_argument("--quiet", action="store_true", help="no progress, no table")
+    _add_kind_flags(p)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("world", help="run the world process (physics, cameras, radio)")
+    p.add_argument("scenario", help="built-in name or TOML path")
+    p.add_argument("--realtime", action="store_true", help="wall clock instead of lockstep")
+    p.add_argument("--start-timeout", type=float, default=120.0,
+                   help="seconds to wait for every agent to join (default 120)")
+    p.add_argument("--step-timeout", type=float, default=10.0,
+                   help="lockstep: seconds to wait for a silent agent (default 10)")
+    p.add_argument("--require", action="append", default=[], metavar="NAME",
+                   help="also wait for the liveliness token alive/NAME before starting")
+    _add_kind_flags(p)
+    add_zenoh_arguments(p)
+    p.set_defaults(func=cmd_world)
+
+    p = sub.add_parser("agent", help="run one AGV (gets its config from the world)")
+    p.add_argument("--id", required=True, help="the AGV's id in the scenario")
+    p.add_argument("--config-timeout", type=float, default=60.0,
+                   help="seconds to look for the world at start (default 60)")
+    p.add_argument("--world-timeout", type=float, default=15.0,
+                   help="exit when the world is silent this long (default 15)")
+    add_zenoh_arguments(p)
+    p.set_defaults(func=cmd_agent)
+
+    p = sub.add_parser("bench", help="benchmarks that print one JSON object")
+    bsub = p.add_subparsers(dest="bench", required=True, metavar="NAME")
+    for name, module in BENCHES.items():
+        if command != "bench" or (len(words) > 1 and words[1] != name):
+            bsub.add_parser(name)
+            continue
+        mod = _optional_module(f"agv_tools.bench.{module}")
+        if mod is None:
+            continue
+        bp = bsub.add_parser(name, help=(mod.__doc__ or "").strip().splitlines()[0]
+                             if mod.__doc__ else None)
+        mod.add_arguments(bp)
+        bp.set_defaults(func=cmd_bench, bench_module=mod)
+
+    for name, (module, help_text) in PLUGIN_COMMANDS.items():
+        if command not in (None, name):
+            if importlib.util.find_spec(f"agv_tools.{module}") is not None:
+                sub.add_parser(name, help=help_text)
+            continue
+        mod = _optional_module(f"agv_tools.{module}")
+        if mod is None:
+            continue
+        p = sub.add_parser(name, help=help_text, description=(mod.__doc__ or help_text))
+        mod.add_arguments(p)
+        p.set_defaults(func=mod.main)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser(argv).parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,283 @@
+"""`agv-fleet run`: start the world and one process per AGV, watch, summarise, clean up.
+
+The launcher is an observer on the bus like any other: it joins the world's Zenoh endpoint,
+records every message (MCAP), feeds the summary builder and shows progress. It starts its
+children with `subprocess` (a Zenoh session must never be opened after a fork), ends only the
+processes it started, and leaves none behind on success, failure or Ctrl-C.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import zenoh
+
+from agv_agent import protocol
+from agv_agent.protocol import DropCounter, Keys
+from agv_agent.transport import zenoh_config
+from agv_tools.summary import SummaryBuilder
+from world_sim.scenario import Scenario
+
+EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class RunOptions:
+    scenario_arg: str                      # what the user typed (name or path)
+    out: Path
+    ns: str = protocol.DEFAULT_NS
+    realtime: bool = False
+    seed: int | None = None
+    planner: str | None = None
+    tracker: str | None = None
+    map: str | None = None
+    radio: str | None = None
+    record: bool = True
+    rerun: str | None = None               # stream live to a rerun viewer / .rrd (issue 7)
+    progress: bool = True
+    quiet: bool = False
+    start_timeout_s: float = 120.0         # N Python processes importing numpy on 2 cores
+    end_timeout_s: float = 20.0            # after run_end, how long children may take to exit
+    wall_timeout_s: float | None = None    # give up on a run that takes longer than this
+
+
+@dataclass
+class _Watch:
+    """Live state of a run, updated from the bus."""
+
+    cond: threading.Condition = field(default_factory=threading.Condition)
+    builder: SummaryBuilder = field(default_factory=SummaryBuilder)
+    drops: DropCounter = field(default_factory=DropCounter)
+    started_wall: float | None = None
+    ended_wall: float | None = None
+    t: float = 0.0
+    arrived: set = field(default_factory=set)
+    collisions: int = 0
+    recorder: object = None
+
+
+def _child_argv(*words: str) -> list[str]:
+    return [sys.executable, "-m", "agv_tools.cli", *words]
+
+
+class Fleet:
+    """The processes of one run."""
+
+    def __init__(self, opts: RunOptions, sc: Scenario):
+        self.opts = opts
+        self.sc = sc
+        self.port = free_port()
+        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.logs = opts.out / "logs"
+
+    def _spawn(self, name: str, argv: list[str]) -> None:
+        self.logs.mkdir(parents=True, exist_ok=True)
+        log = open(self.logs / f"{name}.log", "wb")
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.procs[name] = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
+                                            stdin=subprocess.DEVNULL, env=env)
+        log.close()
+
+    def start(self) -> None:
+        o = self.opts
+        common = ["--ns", o.ns]
+        world = ["world", o.scenario_arg, *common, "--listen", self.endpoint,
+                 "--require", "launcher"]
+        if o.realtime:
+            world.append("--realtime")
+        for flag, value in (("--seed", o.seed), ("--planner", o.planner),
+                            ("--tracker", o.tracker), ("--map", o.map), ("--radio", o.radio)):
+            if value is not None:
+                world += [flag, str(value)]
+        self._spawn("world", _child_argv(*world))
+        for a in self.sc.agents:
+            self.start_agent(a.id)
+
+    def start_agent(self, agent_id: str) -> None:
+        self._spawn(agent_id, _child_argv("agent", "--id", agent_id, "--ns", self.opts.ns,
+                                          "--connect", self.endpoint,
+                                          "--listen", "tcp/127.0.0.1:0"))
+
+    def kill(self, name: str) -> None:
+        p = self.procs.get(name)
+        if p is not None and p.poll() is None:
+            p.kill()
+            p.wait()
+
+    def running(self) -> list[str]:
+        return [n for n, p in self.procs.items() if p.poll() is None]
+
+    def stop(self, grace_s: float) -> dict[str, int]:
+        """Wait up to grace_s for the children to exit, then SIGTERM, then SIGKILL."""
+        deadline = time.monotonic() + grace_s
+        for sig_deadline, action in ((deadline, None), (deadline + 5.0, "terminate"),
+                                     (deadline + 10.0, "kill")):
+            if action:
+                for p in self.procs.values():
+                    if p.poll() is None:
+                        getattr(p, action)()
+            while self.running() and time.monotonic() < sig_deadline:
+                time.sleep(0.05)
+            if not self.running():
+                break
+        return {n: p.wait() for n, p in self.procs.items()}
+
+
+def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[int, dict | None]:
+    opts.out.mkdir(parents=True, exist_ok=True)
+    keys = Keys(opts.ns)
+    fleet = Fleet(opts, sc)
+    watch = _Watch()
+    if opts.record:
+        from agv_tools.recorder import McapRecorder
+
+        watch.recorder = McapRecorder(opts.out / "fleet.mcap", ns=opts.ns)
+    live_view = None
+    if opts.rerun:
+        from agv_tools.viewer import LiveView
+
+        live_view = LiveView(opts.rerun, ns=opts.ns)
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        payload = sample.payload.to_bytes()
+        if watch.recorder is not None:
+            watch.recorder.on_sample(key, payload)
+        msg_type = keys.message_type(key)
+        if msg_type is None or msg_type == "config":
+            return
+        msg = protocol.decode(msg_type, payload, watch.drops)
+        if msg is None:
+            return
+        if live_view is not None:
+            live_view.feed(key, msg_type, msg)
+        with watch.cond:
+            watch.builder.feed(msg_type, msg)
+            if msg_type == "truth":
+                watch.t = msg["t"]
+            elif msg_type == "events":
+                kind = msg["kind"]
+                if kind == "start":
+                    watch.started_wall = time.monotonic()
+                elif kind == "arrived":
+                    watch.arrived.add(msg.get("a"))
+                elif kind == "collision":
+                    watch.collisions += 1
+                elif kind == "run_end":
+                    watch.ended_wall = time.monotonic()
+                watch.cond.notify_all()
+
+    conf = zenoh_config("peer", connect=[fleet.endpoint], listen=["tcp/127.0.0.1:0"])
+    code = EXIT_INTERNAL
+    summary = None
+    with zenoh.open(conf) as session:
+        sub = session.declare_subscriber(keys.all, on_sample)
+        token = session.liveliness().declare_token(keys.alive("launcher"))
+        try:
+            fleet.start()
+            code = _watch_run(fleet, watch, opts, stop)
+        finally:
+            exits = fleet.stop(opts.end_timeout_s if code == EXIT_OK else 0.0)
+            token.undeclare()
+            sub.undeclare()
+            if watch.recorder is not None:
+                watch.recorder.close()
+            if live_view is not None:
+                live_view.close()
+    if code == EXIT_OK:
+        with watch.cond:
+            summary = watch.builder.summary()
+        summary["timing"]["wall_s"] = round(watch.ended_wall - watch.started_wall, 3)
+        summary["timing"]["rtf"] = round(summary["sim_time_s"] / max(
+            1e-9, watch.ended_wall - watch.started_wall), 2)
+        summary["exit_codes"] = exits
+        (opts.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        from agv_tools.plot import plot_run
+
+        with watch.cond:
+            plot_run(watch.builder, opts.out / "trajectories.png")
+    return code, summary
+
+
+def _watch_run(fleet: Fleet, watch: _Watch, opts: RunOptions, stop: threading.Event) -> int:
+    t0 = time.monotonic()
+    last_print = 0.0
+    n = len(fleet.sc.agents)
+    tty = sys.stderr.isatty()
+    while True:
+        with watch.cond:
+            watch.cond.wait(0.2)
+            ended = watch.ended_wall is not None
+            started = watch.started_wall is not None
+            t, arrived, collisions = watch.t, len(watch.arrived), watch.collisions
+        now = time.monotonic()
+        if ended:
+            if opts.progress and not opts.quiet:
+                print(f"\r  t={t:6.1f} s  arrived {arrived}/{n}  collisions {collisions}  done"
+                      + " " * 10, file=sys.stderr)
+            return EXIT_OK
+        if stop.is_set():
+            print("\ninterrupted: stopping the fleet", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        dead = [name for name, p in fleet.procs.items() if p.poll() is not None]
+        if "world" in dead:
+            print(f"\nthe world process exited ({fleet.procs['world'].returncode}) before the "
+                  f"run ended; see {fleet.logs / 'world.log'}", file=sys.stderr)
+            return EXIT_INTERNAL
+        if not started and now - t0 > opts.start_timeout_s:
+            print(f"\nthe fleet did not start within {opts.start_timeout_s:.0f} s; "
+                  f"see {fleet.logs}", file=sys.stderr)
+            return EXIT_INTERNAL
+        if opts.wall_timeout_s and now - t0 > opts.wall_timeout_s:
+            print(f"\nthe run took longer than {opts.wall_timeout_s:.0f} s", file=sys.stderr)
+            return EXIT_INTERNAL
+        if opts.progress and not opts.quiet and now - last_print > (0.5 if tty else 5.0):
+            last_print = now
+            phase = f"t={t:6.1f} s  arrived {arrived}/{n}  collisions {collisions}" if started \
+                else f"starting {len(fleet.running())} processes..."
+            print(("\r  " if tty else "  ") + phase, end="" if tty else "\n", file=sys.stderr,
+                  flush=True)
+
+
+def print_table(summary: dict, out: Path, stream=sys.stdout) -> None:
+    s = summary
+    print(f"\n{s['scenario']}  planner={s['planner']}  seed={s['seed']}  mode={s['mode']}  "
+          f"end={s['end_reason']} at {s['sim_time_s']} s", file=stream)
+    print(f"{'agent':<10}{'reached':>8}{'time_s':>9}{'path_m':>9}{'clear_m':>9}"
+          f"{'effort':>9}", file=stream)
+    for i, a in s["agents"].items():
+        t = "-" if a["time_s"] is None else f"{a['time_s']:.1f}"
+        c = "-" if a["min_obstacle_clearance_m"] is None else f"{a['min_obstacle_clearance_m']:.2f}"
+        e = "-" if a["control_effort"] is None else f"{a['control_effort']:.2f}"
+        print(f"{i:<10}{'yes' if a['reached'] else 'no':>8}{t:>9}{a['path_length_m']:>9.2f}"
+              f"{c:>9}{e:>9}", file=stream)
+    sep = s["min_separation_m"]
+    print(f"success={s['success']}  collisions={len(s['collisions'])}  "
+          f"min_separation_m={'-' if sep is None else f'{sep:.2f}'}  "
+          f"makespan_s={s['makespan_s']}  rtf={s['timing'].get('rtf')}", file=stream)
+    files = ", ".join(str(out / f) for f in ("summary.json", "fleet.mcap", "trajectories.png")
+                      if (out / f).exists())
+    print(f"files: {files}", file=stream)
+
+
+def install_stop_handlers(stop: threading.Event) -> None:
+    def handler(signum, frame):
+        stop.set()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)

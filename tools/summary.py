@@ -1,0 +1,183 @@
+"""summary.json (DESIGN §5) from the fleet's own traffic.
+
+`SummaryBuilder.feed(msg_type, msg)` takes decoded bus messages in arrival order: the `start`
+event (which carries the scenario's geometry), `truth` (true poses at every physics substep),
+`events`, `state` and `stats`. The launcher feeds it live; `agv-fleet summarize` feeds it from an
+MCAP log. Because both go through this one class, a log's summary equals the run's.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from world_sim.geometry import Bounds, obstacle_gap
+from world_sim.scenario import obstacles_from_tables
+
+TIMING_KEYS = ("timing",)     # fields that legitimately differ between two identical runs
+
+
+@dataclass
+class _Agent:
+    radius: float
+    goal: tuple
+    tolerance: float
+    path_length: float = 0.0
+    last_xy: tuple | None = None
+    min_clearance: float = math.inf
+    min_wall: float = math.inf
+    arrived_t: float | None = None
+    plan_ms: list = field(default_factory=list)
+    stats: dict = field(default_factory=dict)
+    modes: dict = field(default_factory=dict)   # mode -> cycles spent in it
+    xy: list = field(default_factory=list)      # control-rate positions, for the plot
+    mode_xy: list = field(default_factory=list)  # (x, y, mode) when not driving
+
+
+@dataclass
+class SummaryBuilder:
+    planner: str = ""
+    meta: dict = field(default_factory=dict)
+    agents: dict[str, _Agent] = field(default_factory=dict)
+    collisions: list = field(default_factory=list)
+    events: list = field(default_factory=list)
+    min_sep: float = math.inf
+    end: dict | None = None
+    t: float = 0.0
+    obstacles: list = field(default_factory=list)
+    bounds: Bounds | None = None
+    msg_counts: dict = field(default_factory=dict)
+
+    def feed(self, msg_type: str, msg: dict) -> None:
+        self.msg_counts[msg_type] = self.msg_counts.get(msg_type, 0) + 1
+        handler = getattr(self, f"_on_{msg_type}", None)
+        if handler is not None:
+            handler(msg)
+
+    # ----------------------------------------------------------------- handlers
+    def _on_events(self, e: dict) -> None:
+        kind = e["kind"]
+        if kind == "start":
+            self._start(e.get("detail") or {})
+        elif kind == "collision":
+            self.collisions.append({"t": round(e["t"], 3), "a": e.get("a"), "b": e.get("b"),
+                                    "xy": e.get("xy")})
+        elif kind == "arrived" and e.get("a") in self.agents:
+            ag = self.agents[e["a"]]
+            if ag.arrived_t is None:
+                ag.arrived_t = e["t"]
+        elif kind == "run_end":
+            self.end = {"t": e["t"], **(e.get("detail") or {})}
+        if kind not in ("start",):
+            self.events.append(e)
+
+    def _start(self, d: dict) -> None:
+        self.meta = {k: d.get(k) for k in ("scenario", "seed", "mode", "planner", "duration_s")}
+        self.planner = d.get("planner", "")
+        self.obstacles = obstacles_from_tables(d.get("obstacles", []))
+        if d.get("bounds"):
+            self.bounds = Bounds(*d["bounds"])
+        for agent_id, a in (d.get("agents_info") or {}).items():
+            self.agents[agent_id] = _Agent(a["radius"], tuple(a["goal"]), a["goal_tolerance"])
+
+    def _on_truth(self, m: dict) -> None:
+        self.t = m["t"]
+        ids = [i for i in m["agents"] if i in self.agents]
+        if not ids:
+            return
+        sub = m.get("sub") or {}
+        n = min((len(sub.get(i, [])) for i in ids), default=0)
+        if n == 0:  # no substeps: use the control-rate pose alone
+            tracks = {i: np.array([m["agents"][i][:3]]) for i in ids}
+        else:
+            tracks = {i: np.asarray(sub[i][:n], dtype=float) for i in ids}
+        for i in ids:
+            ag, pts = self.agents[i], tracks[i]
+            xy = pts[:, :2]
+            prev = ag.last_xy if ag.last_xy is not None else xy[0]
+            seg = np.diff(np.vstack([prev, xy]), axis=0)
+            ag.path_length += float(np.hypot(seg[:, 0], seg[:, 1]).sum())
+            ag.last_xy = tuple(xy[-1])
+            if self.obstacles:
+                gap = obstacle_gap(self.obstacles, xy[:, 0], xy[:, 1], ag.radius)
+                ag.min_clearance = min(ag.min_clearance, float(np.min(gap)))
+            if self.bounds is not None:
+                ag.min_wall = min(ag.min_wall, float(np.min(
+                    self.bounds.gap(xy[:, 0], xy[:, 1], ag.radius))))
+            ag.xy.append(tuple(m["agents"][i][:2]))
+        for a_i, a in enumerate(ids):
+            for b in ids[a_i + 1:]:
+                d = np.hypot(*(tracks[a][:, :2] - tracks[b][:, :2]).T)
+                gap = float(np.min(d)) - self.agents[a].radius - self.agents[b].radius
+                self.min_sep = min(self.min_sep, gap)
+
+    def _on_state(self, s: dict) -> None:
+        ag = self.agents.get(s["id"])
+        if ag is None or s.get("hello"):
+            return
+        if "plan_ms" in s:
+            ag.plan_ms.append(s["plan_ms"])
+        ag.modes[s["mode"]] = ag.modes.get(s["mode"], 0) + 1
+        if s["mode"] in ("yielding", "retreating"):
+            ag.mode_xy.append((s["pose"][0], s["pose"][1], s["mode"]))
+
+    def _on_stats(self, s: dict) -> None:
+        ag = self.agents.get(s["id"])
+        if ag is not None:
+            ag.stats = dict(s["counters"])
+
+    # ----------------------------------------------------------------- result
+    def summary(self) -> dict:
+        duration = self.meta.get("duration_s") or math.inf
+        agents = {}
+        for i, ag in sorted(self.agents.items()):
+            reached = ag.arrived_t is not None and ag.arrived_t <= duration
+            st = ag.stats
+            agents[i] = {
+                "reached": reached,
+                "time_s": round(ag.arrived_t, 3) if ag.arrived_t is not None else None,
+                "path_length_m": round(ag.path_length, 4),
+                "min_obstacle_clearance_m": _r(ag.min_clearance),
+                "min_wall_clearance_m": _r(ag.min_wall),
+                "control_effort": _r(st.get("control_effort")),
+                "tracking_error_mean_m": _r(st.get("tracking_error_mean")),
+                "mpc_fallbacks": int(st.get("mpc_fallbacks", 0)),
+                "modes": dict(sorted(ag.modes.items())),
+            }
+        all_reached = bool(agents) and all(a["reached"] for a in agents.values())
+        times = [a["time_s"] for a in agents.values() if a["time_s"] is not None]
+        plan_ms = [x for ag in self.agents.values() for x in ag.plan_ms]
+        misses = (self.end or {}).get("deadline_misses") or {}
+        return {
+            "scenario": self.meta.get("scenario"),
+            "planner": self.planner,
+            "seed": self.meta.get("seed"),
+            "mode": self.meta.get("mode"),
+            "success": all_reached and not self.collisions and self.end is not None,
+            "end_reason": (self.end or {}).get("reason", "incomplete"),
+            "sim_time_s": round((self.end or {}).get("t", self.t), 3),
+            "collisions": [{k: c[k] for k in ("t", "a", "b")} for c in self.collisions],
+            "min_separation_m": _r(self.min_sep),
+            "makespan_s": round(max(times), 3) if all_reached and times else None,
+            "agents": agents,
+            "timing": {
+                "planner_ms_p50": _r(np.percentile(plan_ms, 50) if plan_ms else None, 3),
+                "planner_ms_p99": _r(np.percentile(plan_ms, 99) if plan_ms else None, 3),
+                "deadline_misses": int(sum(misses.values())),
+                "agent_cycle_ms_p50": {i: _r(ag.stats.get("cycle_ms_p50"), 3)
+                                       for i, ag in sorted(self.agents.items())},
+                "dropped_messages": {i: int(ag.stats.get("dropped", 0))
+                                     for i, ag in sorted(self.agents.items())},
+            },
+        }
+
+
+def _r(x, nd: int = 4):
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return None
+    return round(float(x), nd)
+
+
+def without_timing(summary: dict) -> dict:
+    return {k: v for k, v in summary.items() if k not in TIMING_KEYS}
