@@ -1,0 +1,43 @@
+"""DWA local planners: the classic one (Section 2, eq 9-13) and the paper's improved multi-AGV
+one (Section 4, eq 16-17, V_d exchange, priority rules).
+
+    from agv_agent.planner import make_planner, PlannerParams
+    planner = make_planner("improved", PlannerParams(), robot)   # or "baseline"
+    plan = planner.plan(ctx)                                     # once per control cycle
+
+Structure (Nav2 DWB style): `window.py` samples V_m ∩ V_d (eq 9-10); `dwa.DwaCore` rolls the
+samples out (eq 8), asks a list of critics (`critics.py`, `multi_agv.py`) for raw scores and
+illegal masks, normalises each score by its sum over the admissible samples (sigma, eq 13),
+weights and sums; `priority.py` holds the special-case rules.
+
+Deviations from the paper, and why:
+- hide (eq 17) is evaluated per sample: the straight line of length v t runs along the sample's
+  chord heading theta + w t / 2 with the sample's v, not the current v_c and theta (those are the
+  same for every sample, so the literal term cannot tell samples apart). Neighbours are moved
+  along their communicated (v, w) for the same t (`hide_predict_neighbours`). hide stays active
+  inside r_s as a soft term, on top of the hard V_d constraint.
+- The "triangle" of the other AGV's reachable area: we use the circular sector it circumscribes
+  (apex at the neighbour, headings theta + [min(0, w_lo) tau, max(0, w_hi) tau], radius
+  v_hi tau), checked at the matching time tau of each own rollout pose up to `reach_time`, and
+  inflated by both radii + `agv_margin`. The sector contains every position reachable by any
+  control history inside V_d (tests check it), is tighter than the triangle, and the per-time
+  check lets an AGV pass behind another. Information of age a is used at tau + a; beyond
+  `stale_after_s` the region becomes a disc at max(v_hi, v_max): stale neighbours are treated
+  more conservatively, never forgotten.
+- dist(v, w) for eq 11 is the trajectory's smallest clearance (the same value as the dist score
+  before the cap D); trajectories touching an obstacle within the horizon are illegal.
+- heading is evaluated at the trajectory end; a trajectory passing through the goal tolerance
+  scores the maximum (otherwise overshooting trajectories are punished for their far end and the
+  AGV orbits the goal). Speed is capped by sqrt(2 a d_goal) and, within `approach_radius`, by
+  v_max cos(heading error).
+- No admissible sample: brake within eq 10 (turning in place towards the goal once stopped);
+  after `recovery_after_s` the constraints relax for `recovery_duration_s` (obstacles checked over
+  a short horizon, neighbours as their current footprint only).
+- Priority conflicts are detected geometrically (see `priority.py`): crossing = heading rays
+  cross ahead of both in free map space with similar arrival times; single-lane head-on = facing
+  each other with a map cross-section between them narrower than both AGVs side by side.
+"""
+from agv_agent.planner.dwa import BaselinePlanner, DwaCore, ImprovedPlanner, make_planner
+from agv_agent.planner.params import PlannerParams
+
+__all__ = ["make_planner", "PlannerParams", "BaselinePlanner", "ImprovedPlanner", "DwaCore"]

@@ -1,0 +1,158 @@
+"""Critics of the classic DWA (eq 11, 13): heading, dist, vel.
+
+A critic (Nav2 DWB style) has a `name` and a `scale` (its weight); `prepare(ctx, cand)` runs once
+per cycle, `score(ctx, cand)` returns a raw per-sample array (larger is better, before the sigma
+normalisation) and `illegal(ctx, cand)` returns {constraint name: bool mask} of samples it forbids.
+The core multiplies by the scale and sums; a critic never sees the other critics.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from agv_agent.planner.types import PlanContext
+from agv_agent.robot import RobotParams
+from agv_agent.planner.window import admissible
+
+
+@dataclass
+class Candidates:
+    """The cycle's samples and their rollouts, shared by every critic."""
+
+    v: np.ndarray            # (S,)
+    w: np.ndarray            # (S,)
+    traj: np.ndarray         # (S, K, 3) poses after 1..K periods
+    dt: float
+    relaxed: bool = False    # recovery mode: constraints may loosen
+    aim: np.ndarray | None = None   # point the heading term aims at (default: ctx.goal)
+
+
+class Critic:
+    """Base class: no score, no constraint. Subclasses override what they need."""
+
+    name = "critic"
+
+    def __init__(self, scale: float = 0.0):
+        self.scale = float(scale)
+
+    def prepare(self, ctx: PlanContext, cand: Candidates) -> None:
+        pass
+
+    def score(self, ctx: PlanContext, cand: Candidates) -> np.ndarray | None:
+        return None
+
+    def illegal(self, ctx: PlanContext, cand: Candidates) -> dict[str, np.ndarray]:
+        return {}
+
+
+def field_lookup(field, x, y):
+    """DistanceField.distance_at without the per-call checks, for (S, K) arrays; outside -> 0."""
+    h, w = field.dist.shape
+    col = np.floor((x - field.origin[0]) * (1.0 / field.resolution)).astype(np.int64)
+    row = np.floor((y - field.origin[1]) * (1.0 / field.resolution)).astype(np.int64)
+    inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+    d = field.dist[np.clip(row, 0, h - 1), np.clip(col, 0, w - 1)]
+    return np.where(inside, d, 0.0)
+
+
+class HeadingCritic(Critic):
+    """heading(v, w) = pi - |angle between the end heading and the bearing to the goal|.
+
+    Evaluated at the trajectory end (classic DWA); the bearing is taken to `cand.aim` (a carrot
+    on the map's shortest path, see navigation.py) when the planner sets one. A trajectory that passes within the goal
+    tolerance scores the maximum pi: evaluating the far end of a trajectory that overshoots the
+    goal would reward swinging around it (orbiting).
+    """
+
+    name = "heading"
+
+    def __init__(self, scale: float, robot: RobotParams):
+        super().__init__(scale)
+        self.capture = robot.goal_tolerance
+
+    def score(self, ctx, cand):
+        end = cand.traj[:, -1, :]
+        aim = ctx.goal if cand.aim is None else cand.aim
+        bearing = np.arctan2(aim[1] - end[:, 1], aim[0] - end[:, 0])
+        gx, gy = float(ctx.goal[0]), float(ctx.goal[1])
+        err = np.abs((bearing - end[:, 2] + np.pi) % (2.0 * np.pi) - np.pi)
+        h = np.pi - err
+        d2 = (cand.traj[:, :, 0] - gx) ** 2 + (cand.traj[:, :, 1] - gy) ** 2
+        h[d2.min(axis=1) <= self.capture ** 2] = np.pi
+        return h
+
+
+class ObstacleCritic(Critic):
+    """dist(v, w) and the obstacle constraints.
+
+    dist (eq 13): the free path length along the sample's arc (curvature w / v, Fox et al.'s
+    "distance to the closest obstacle on the trajectory") before the footprint + margin touches
+    an obstacle, and the constant D when no obstacle lies on the arc within D. The arc is traced
+    geometrically for D metres, independent of the speed, so that slow samples near an obstacle
+    still tell "towards it" from "past it". A turn in place (v = 0) is judged by the straight
+    way out along its final heading, so a stopped AGV facing an obstacle turns away from it
+    instead of waiting (classic DWA's local minimum). `dist_mode = "clearance"` uses instead the smallest
+    clearance of the timed rollout, capped at D.
+
+    Constraints: `collision` (the timed rollout touches an obstacle within the horizon) and
+    `admissible` (eq 11: braking within dist). While recovering only the first
+    `recovery_steps` poses are checked for collision, so a boxed-in AGV can creep out.
+    """
+
+    name = "dist"
+
+    def __init__(self, scale: float, robot: RobotParams, cap: float, margin: float,
+                 recovery_steps: int, mode: str = "arc", arc_step: float = 0.1):
+        super().__init__(scale)
+        self.robot = robot
+        self.cap = cap
+        self.margin = margin
+        self.recovery_steps = recovery_steps
+        self.mode = mode
+        n = max(1, int(np.ceil(cap / arc_step)))
+        self.arc_s = np.linspace(cap / n, cap, n)          # path lengths along the arc
+
+    def prepare(self, ctx, cand):
+        inflate = self.robot.radius + self.margin
+        self.per_step = field_lookup(ctx.field, cand.traj[:, :, 0], cand.traj[:, :, 1]) - inflate
+        self.clear = self.per_step.min(axis=1)
+        if self.mode == "clearance":
+            self.dist = np.clip(self.clear, 0.0, self.cap)
+            return
+        x0, y0, th0 = (float(a) for a in ctx.pose)
+        moving = np.abs(cand.v) > 1e-6
+        kappa = np.where(moving, cand.w / np.where(moving, cand.v, 1.0), 0.0)[:, None]
+        # a turn in place goes nowhere: judge it by the straight way out after the rotation
+        th = np.where(moving, th0, th0 + cand.w * cand.dt * cand.traj.shape[1])[:, None]
+        s = self.arc_s[None, :]
+        small = np.abs(kappa) < 1e-6
+        # exact circular arc; its straight-line limit where the curvature vanishes
+        safe_k = np.where(small, 1.0, kappa)
+        fx = np.where(small, s * np.cos(th), (np.sin(th + kappa * s) - np.sin(th)) / safe_k)
+        fy = np.where(small, s * np.sin(th), (np.cos(th) - np.cos(th + kappa * s)) / safe_k)
+        sign = np.where(cand.v < 0.0, -1.0, 1.0)[:, None]
+        c = field_lookup(ctx.field, x0 + sign * fx, y0 + sign * fy) - inflate
+        hit = c <= 0.0
+        first = np.where(hit.any(axis=1), hit.argmax(axis=1), -1)
+        self.dist = np.where(first >= 0, self.arc_s[np.maximum(first, 0)] - self.arc_s[0],
+                             self.cap)
+
+    def score(self, ctx, cand):
+        return self.dist
+
+    def illegal(self, ctx, cand):
+        if cand.relaxed:
+            hit = self.per_step[:, :self.recovery_steps].min(axis=1) <= 0.0
+            return {"collision": hit}
+        return {"collision": self.clear <= 0.0,
+                "admissible": ~admissible(cand.v, cand.w, self.dist, self.robot)}
+
+
+class VelocityCritic(Critic):
+    """vel(v, w): forward speed of the sample."""
+
+    name = "vel"
+
+    def score(self, ctx, cand):
+        return cand.v.copy()

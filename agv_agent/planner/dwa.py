@@ -1,0 +1,204 @@
+"""The DWA core (sample generator + critics) and the two planners built on it."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from agv_agent.planner import types as T
+from agv_agent.planner.critics import (Candidates, Critic, HeadingCritic, ObstacleCritic,
+                                       VelocityCritic)
+from agv_agent.planner.multi_agv import HideCritic, ReachRegionCritic
+from agv_agent.planner.navigation import NavigationFunction
+from agv_agent.planner.params import PlannerParams
+from agv_agent.planner.priority import PriorityRules
+from agv_agent.planner.window import dynamic_window, sample_grid
+from agv_agent.robot import RobotParams, rollout, wrap_angle
+
+NO_SAMPLE = "no_admissible"   # Plan.rejected key counting cycles that found no sample
+
+
+class DwaCore:
+    """Samples V_m ∩ V_d, rolls them out (eq 8), asks every critic, picks the best (eq 13/16).
+
+    Sigma normalisation: each critic's raw scores are divided by their sum over the admissible
+    samples, then weighted by the critic's scale and summed. Knows nothing of any critic.
+    """
+
+    def __init__(self, params: PlannerParams, robot: RobotParams, critics: list[Critic]):
+        self.p = params
+        self.robot = robot
+        self.critics = critics
+
+    def window_time(self, ctx) -> float:
+        return self.p.window_time if self.p.window_time > 0 else ctx.dt
+
+    def evaluate(self, ctx: T.PlanContext, v_cap: float = math.inf, relaxed: bool = False,
+                 aim=None):
+        """One evaluation. Returns (Plan, found) where found says a sample was admissible."""
+        vd = dynamic_window(ctx.v, ctx.w, self.robot, self.window_time(ctx))
+        v, w = sample_grid(vd, self.p.v_samples, self.p.w_samples, v_cap)
+        traj = rollout(np.asarray(ctx.pose, dtype=float), v, w, ctx.dt, self.p.horizon_steps)
+        cand = Candidates(v, w, traj, ctx.dt, relaxed, aim)
+        for c in self.critics:
+            c.prepare(ctx, cand)
+        illegal = np.zeros(v.shape, dtype=bool)
+        rejected: dict[str, int] = {}
+        for c in self.critics:
+            for name, mask in c.illegal(ctx, cand).items():
+                rejected[name] = rejected.get(name, 0) + int(np.count_nonzero(mask))
+                illegal |= mask
+        ok = ~illegal
+        total = np.zeros(v.shape)
+        raw = {} if ctx.want_scores else None
+        for c in self.critics:
+            if c.scale == 0.0 and raw is None:
+                continue
+            s = c.score(ctx, cand)
+            if s is None:
+                continue
+            if raw is not None:
+                raw[c.name] = s
+            norm = float(s[ok].sum()) if ok.any() else 0.0
+            if norm > 0.0:
+                total += (c.scale / norm) * s      # eq 13 sigma, then the weight
+        n_ok = int(np.count_nonzero(ok))
+        found = n_ok > 0
+        if found:
+            i = int(np.argmax(np.where(ok, total, -np.inf)))
+            cmd_v, cmd_w, path = float(v[i]), float(w[i]), traj[i]
+        else:
+            cmd_v, cmd_w = self.brake(ctx, vd, ctx.goal if aim is None else aim)
+            path = rollout(np.asarray(ctx.pose, dtype=float), np.array([cmd_v]),
+                           np.array([cmd_w]), ctx.dt, self.p.horizon_steps)[0]
+        plan = T.Plan(v=cmd_v, w=cmd_w, trajectory=path, vd=vd, n_samples=int(v.size),
+                      n_admissible=n_ok, rejected=rejected, scores=raw,
+                      samples=np.stack([v, w], axis=1) if raw is not None else None)
+        return plan, found
+
+    def brake(self, ctx, vd, aim):
+        """No admissible sample: decelerate as hard as eq 10 allows; once (nearly) stopped,
+        turn in place towards the goal (a pure rotation never moves the footprint)."""
+        v_lo, _, w_lo, w_hi = vd
+        if v_lo > 0.05:
+            return v_lo, float(np.clip(0.0, w_lo, w_hi))
+        err = wrap_angle(math.atan2(aim[1] - ctx.pose[1], aim[0] - ctx.pose[0])
+                         - ctx.pose[2])
+        return v_lo, float(np.clip(2.0 * err, w_lo, w_hi))
+
+
+class DwaPlanner:
+    """Stateful planner: arrival, goal approach, braking and recovery around a DwaCore."""
+
+    def __init__(self, params: PlannerParams, robot: RobotParams, critics: list[Critic]):
+        self.p = params
+        self.robot = robot
+        self.core = DwaCore(params, robot, critics)
+        self.blocked_s = 0.0            # time spent without an admissible sample
+        self.recover_until = -math.inf  # sim time until which constraints are relaxed
+        self.stalls = 0                 # cycles without a sample (for the report)
+        self.nav = NavigationFunction(robot.radius, params.nav_resolution, params.nav_refresh_s,
+                                      params.nav_lookahead) if params.heading_aim == "path" \
+            else None
+
+    def approach_cap(self, ctx: T.PlanContext, goal) -> float:
+        """Speed cap that makes the AGV arrive instead of orbiting: v <= sqrt(2 a d), and near
+        the goal also v <= v_max cos(heading error) so it turns first, then drives in."""
+        dx, dy = goal[0] - ctx.pose[0], goal[1] - ctx.pose[1]
+        d = math.hypot(dx, dy)
+        cap = math.sqrt(2.0 * self.p.goal_decel * max(d - 0.5 * self.robot.goal_tolerance, 0.0))
+        if d < self.p.approach_radius:
+            err = wrap_angle(math.atan2(dy, dx) - ctx.pose[2])
+            cap = min(cap, self.robot.v_max * max(math.cos(err), 0.0))
+        return cap
+
+    def stop_plan(self, ctx, mode: str) -> T.Plan:
+        vd = dynamic_window(ctx.v, ctx.w, self.robot, self.core.window_time(ctx))
+        path = np.repeat(np.asarray(ctx.pose, dtype=float)[None, :], self.p.horizon_steps, 0)
+        return T.Plan(v=0.0, w=0.0, trajectory=path, mode=mode, vd=vd)
+
+    def drive(self, ctx: T.PlanContext, goal, v_cap: float, mode: str) -> T.Plan:
+        """Plan towards `goal` (may be a temporary one) with the speed cap; handles stalls."""
+        if goal is not ctx.goal:
+            ctx = dataclasses.replace(ctx, goal=np.asarray(goal, dtype=float))
+        cap = min(v_cap, self.approach_cap(ctx, goal))
+        relaxed = ctx.t < self.recover_until
+        aim = None
+        if self.nav is not None:
+            self.nav.update(ctx.field, goal, ctx.t)
+            aim = self.nav.carrot(ctx.pose)
+        plan, found = self.core.evaluate(ctx, cap, relaxed, aim)
+        if not found and not relaxed and self.blocked_s + ctx.dt >= self.p.recovery_after_s:
+            # blocked for a while: relax now rather than brake once more
+            self.recover_until = ctx.t + self.p.recovery_duration_s
+            plan, found = self.core.evaluate(ctx, cap, True, aim)
+        if found:
+            self.blocked_s = 0.0
+        else:
+            self.blocked_s += ctx.dt
+            self.stalls += 1
+            plan.rejected[NO_SAMPLE] = 1
+        plan.mode = mode
+        return plan
+
+
+class BaselinePlanner(DwaPlanner):
+    """The classic DWA of Section 2: heading, dist, vel; constraints eq 11 and collision."""
+
+    kind = "baseline"
+
+    def __init__(self, params: PlannerParams, robot: RobotParams):
+        super().__init__(params, robot, classic_critics(params, robot))
+
+    def plan(self, ctx: T.PlanContext) -> T.Plan:
+        if goal_distance(ctx) <= self.robot.goal_tolerance:
+            return self.stop_plan(ctx, T.ARRIVED)
+        return self.drive(ctx, ctx.goal, math.inf, T.DRIVING)
+
+
+class ImprovedPlanner(DwaPlanner):
+    """The improved DWA of Section 4: eq 16 with hide, the V_d reachable-region constraint and
+    the priority rules (yield at crossings, retreat from single-lane head-on conflicts)."""
+
+    kind = "improved"
+
+    def __init__(self, params: PlannerParams, robot: RobotParams):
+        critics = classic_critics(params, robot) + [
+            HideCritic(params.hide_weight, params.hide_time, params.hide_constant,
+                       params.hide_predict_neighbours),
+            ReachRegionCritic(robot, params.reach_time, params.agv_margin, params.stale_after_s),
+        ]
+        super().__init__(params, robot, critics)
+        self.rules = PriorityRules(params, robot)
+
+    def plan(self, ctx: T.PlanContext) -> T.Plan:
+        decision = self.rules.decide(ctx)
+        if decision.hold:
+            return self.stop_plan(ctx, decision.mode)
+        goal = ctx.goal if decision.goal is None else decision.goal
+        if decision.goal is None and goal_distance(ctx) <= self.robot.goal_tolerance:
+            return self.stop_plan(ctx, T.ARRIVED)
+        return self.drive(ctx, goal, decision.v_cap, decision.mode)
+
+
+def classic_critics(params: PlannerParams, robot: RobotParams) -> list[Critic]:
+    return [HeadingCritic(params.heading_weight, robot),
+            ObstacleCritic(params.dist_weight, robot, params.dist_cap, params.safety_margin,
+                           params.recovery_horizon_steps, params.dist_mode),
+            VelocityCritic(params.velocity_weight)]
+
+
+def goal_distance(ctx: T.PlanContext) -> float:
+    return math.hypot(ctx.goal[0] - ctx.pose[0], ctx.goal[1] - ctx.pose[1])
+
+
+def make_planner(kind: str, params: PlannerParams | None = None,
+                 robot: RobotParams | None = None):
+    """kind: "baseline" (classic DWA, eq 9-13) or "improved" (multi-AGV DWA, Section 4)."""
+    params = params or PlannerParams()
+    robot = robot or RobotParams()
+    planners = {"baseline": BaselinePlanner, "improved": ImprovedPlanner}
+    if kind not in planners:
+        raise ValueError(f"unknown planner kind {kind!r}; expected one of {sorted(planners)}")
+    return planners[kind](params, robot)

@@ -1,0 +1,179 @@
+"""The improved DWA's multi-AGV terms (Section 4): hide (eq 17) and the V_d reachable region.
+
+Zones by the centre distance d_s to a neighbour (r_c: comm range, r_s: sense range):
+  d_s > r_c        -> the neighbour is ignored; with nobody in r_c, hide = H (constant).
+  r_s < d_s <= r_c -> hide (eq 17) counts it, per sample.
+  d_s <= r_s       -> hide still counts it (soft), AND its reachable region for the next interval
+                      (from its communicated V_d, inflated by both radii) is a hard constraint.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from agv_agent.planner.critics import Candidates, Critic
+from agv_agent.planner.types import NeighbourState, PlanContext
+from agv_agent.robot import RobotParams
+
+
+def hide_value(pose, v, w, t, others):
+    """Eq 17 per sample: sum over neighbours of the distance from the point the AGV reaches
+    after time t on a straight line (length v t along the sample's chord heading theta + w t / 2)
+    to each neighbour position. With w = 0 and the current v this is the paper's literal
+    sqrt(d^2 + (v t)^2 - 2 d v t cos|theta - theta_s|) (law of cosines).
+
+    pose (3,), v, w (S,), others (N, 2) positions. Returns (S,).
+    """
+    th = pose[2] + 0.5 * np.asarray(w) * t
+    px = pose[0] + np.asarray(v) * t * np.cos(th)
+    py = pose[1] + np.asarray(v) * t * np.sin(th)
+    total = np.zeros(np.shape(px))
+    for ox, oy in np.asarray(others, dtype=float).reshape(-1, 2):
+        total += np.hypot(px - ox, py - oy)
+    return total
+
+
+@dataclass(frozen=True)
+class ReachRegion:
+    """Where a neighbour can be after time tau: a circular sector with apex at its position.
+
+    The sector spans headings theta + [min(0, w_lo) tau, max(0, w_hi) tau] and radius
+    v_hi tau: any control history that stays inside V_d (eq 10) for tau seconds ends inside it
+    (the displacement direction is an average of headings, each within that span). It is the
+    tight core of the paper's triangle (the triangle circumscribing this sector also contains
+    it). `disc` drops the heading information (stale or reversing neighbours).
+    """
+
+    x: float
+    y: float
+    theta: float
+    v_reach: float          # speed bound [m/s]
+    w_lo: float
+    w_hi: float
+    disc: bool = False
+
+    @classmethod
+    def from_neighbour(cls, nb: NeighbourState, stale_after_s: float, v_max: float):
+        v_lo, v_hi, w_lo, w_hi = nb.vd
+        stale = nb.age_s > stale_after_s
+        v_reach = max(abs(v_lo), abs(v_hi), abs(nb.v))
+        if stale:
+            v_reach = max(v_reach, v_max)   # it may have sped up since: assume the worst
+        return cls(nb.pose[0], nb.pose[1], nb.pose[2], v_reach, min(w_lo, nb.w),
+                   max(w_hi, nb.w), disc=stale or v_lo < 0.0)
+
+    def shape_at(self, tau):
+        """(centre angle, half span, radius) at times tau (K,) after the information."""
+        tau = np.asarray(tau, dtype=float)
+        a_lo = self.theta + min(0.0, self.w_lo) * tau
+        a_hi = self.theta + max(0.0, self.w_hi) * tau
+        half = 0.5 * (a_hi - a_lo)
+        if self.disc:
+            half = np.full_like(tau, np.pi)
+        return 0.5 * (a_lo + a_hi), np.minimum(half, np.pi), self.v_reach * tau
+
+    def triangle_at(self, tau: float) -> np.ndarray:
+        """The paper's triangle at time tau: apex plus two vertices on the sector's edges pushed
+        out so the triangle contains the sector (valid while the span is below 120 deg)."""
+        c, h, r = (float(a) for a in self.shape_at([tau]))
+        far = r / max(math.cos(h), 0.5)
+        return np.array([[self.x, self.y],
+                         [self.x + far * math.cos(c - h), self.y + far * math.sin(c - h)],
+                         [self.x + far * math.cos(c + h), self.y + far * math.sin(c + h)]])
+
+    def distance(self, px, py, tau):
+        """Distance from points (S, K) to the region at the matching times tau (K,)."""
+        c, h, r = self.shape_at(tau)
+        rx, ry = px - self.x, py - self.y
+        dist_apex = np.hypot(rx, ry)
+        phi = np.abs((np.arctan2(ry, rx) - c + np.pi) % (2.0 * np.pi) - np.pi)
+        inside = (phi <= h) | (h >= np.pi)
+        d_in = np.maximum(dist_apex - r, 0.0)
+        d_out = None
+        for side in (-1.0, 1.0):
+            ex, ey = np.cos(c + side * h), np.sin(c + side * h)
+            t = np.clip(rx * ex + ry * ey, 0.0, r)
+            d = np.hypot(rx - t * ex, ry - t * ey)
+            d_out = d if d_out is None else np.minimum(d_out, d)
+        return np.where(inside, d_in, d_out)
+
+
+def neighbour_distance(ctx: PlanContext, nb: NeighbourState) -> float:
+    return math.hypot(nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1])
+
+
+class HideCritic(Critic):
+    """hide(v, w), eq 17, evaluated per sample; H when no AGV is within r_c."""
+
+    name = "hide"
+
+    def __init__(self, scale: float, t: float, constant: float, predict: bool):
+        super().__init__(scale)
+        self.t = t
+        self.constant = constant
+        self.predict = predict
+
+    def score(self, ctx, cand):
+        pts = []
+        for nb in ctx.neighbours:
+            if neighbour_distance(ctx, nb) > ctx.comm_range:
+                continue
+            x, y, th = nb.pose
+            if self.predict:   # where it will be when we are at the end of our straight line
+                tt = self.t + nb.age_s
+                x += nb.v * tt * math.cos(th + 0.5 * nb.w * tt)
+                y += nb.v * tt * math.sin(th + 0.5 * nb.w * tt)
+            pts.append((x, y))
+        if not pts:
+            return np.full(cand.v.shape, self.constant)
+        return hide_value(ctx.pose, cand.v, cand.w, self.t, pts)
+
+
+class ReachRegionCritic(Critic):
+    """Hard constraint `agv_reach`: discard samples whose rollout enters a close neighbour's
+    reachable region (inflated by both radii + margin) during the next interval.
+
+    Each own pose at time tau_k is compared with the region at tau_k + age (the information is
+    already `age` old), so the region grows with staleness and an AGV may still pass behind.
+    While recovering the region shrinks to the neighbour's current footprint.
+    """
+
+    name = "agv_reach"
+
+    def __init__(self, robot: RobotParams, reach_time: float, margin: float,
+                 stale_after_s: float):
+        super().__init__(0.0)
+        self.robot = robot
+        self.reach_time = reach_time
+        self.margin = margin
+        self.stale_after_s = stale_after_s
+        self.mask = None
+
+    def prepare(self, ctx, cand: Candidates):
+        k = max(1, min(cand.traj.shape[1], int(round(self.reach_time / cand.dt))))
+        px, py = cand.traj[:, :k, 0], cand.traj[:, :k, 1]
+        tau = cand.dt * np.arange(1, k + 1)
+        bad = np.zeros(cand.v.shape, dtype=bool)
+        for nb in ctx.neighbours:
+            region = ReachRegion.from_neighbour(nb, self.stale_after_s, self.robot.v_max)
+            d_s = neighbour_distance(ctx, nb)
+            if d_s > ctx.sense_range + region.v_reach * nb.age_s:
+                continue
+            need = self.robot.radius + nb.radius + self.margin
+            if cand.relaxed:
+                region = ReachRegion(region.x, region.y, region.theta, 0.0, 0.0, 0.0)
+                need = self.robot.radius + nb.radius
+            # cheap reject: points farther than the largest region radius + need are safe
+            reach = region.v_reach * (tau[-1] + nb.age_s) + need
+            near = (np.abs(px - region.x) < reach) & (np.abs(py - region.y) < reach)
+            rows = near.any(axis=1)
+            if not rows.any():
+                continue
+            d = region.distance(px[rows], py[rows], tau + nb.age_s)
+            bad[np.flatnonzero(rows)] |= (d < need).any(axis=1)
+        self.mask = bad
+
+    def illegal(self, ctx, cand):
+        return {self.name: self.mask}

@@ -1,0 +1,127 @@
+"""Where the heading term aims: a carrot on the map's shortest path to the goal.
+
+Pure goal-bearing DWA stalls when a pillar sits on the straight line to the goal (it does in the
+paper's own random scenario: agv1's line runs through the centre of the pillar at [5, 4]). The
+navigation function is a coarse grid Dijkstra cost-to-go from the goal over cells whose obstacle
+clearance exceeds the robot radius; the carrot is the farthest point of the descending path
+within `lookahead` that is in line of sight. In free space it lies on the straight line to the
+goal, so the heading term is the classic one there.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from agv_agent.mapping.grid import DistanceField
+from agv_agent.planner.critics import field_lookup
+
+_NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
+
+
+class NavigationFunction:
+    """Cost-to-go grid towards one goal, rebuilt when the goal moves or the map is refreshed."""
+
+    def __init__(self, radius: float, resolution: float = 0.1, refresh_s: float = 2.0,
+                 lookahead: float = 3.0):
+        self.radius = radius
+        self.res = resolution
+        self.refresh_s = refresh_s
+        self.lookahead = lookahead
+        self.goal = None
+        self.field_id = None
+        self.built_at = -math.inf
+        self.cost = None
+
+    def update(self, field: DistanceField, goal, t: float) -> None:
+        goal = (float(goal[0]), float(goal[1]))
+        same_goal = self.goal is not None and math.hypot(goal[0] - self.goal[0],
+                                                         goal[1] - self.goal[1]) < 1e-6
+        if same_goal and (id(field) == self.field_id or t - self.built_at < self.refresh_s):
+            return
+        self.goal, self.field_id, self.built_at = goal, id(field), t
+        self.build(field, goal)
+
+    def build(self, field: DistanceField, goal) -> None:
+        h0, w0 = field.dist.shape
+        ext_x, ext_y = w0 * field.resolution, h0 * field.resolution
+        self.origin = field.origin
+        nx, ny = int(math.ceil(ext_x / self.res)), int(math.ceil(ext_y / self.res))
+        xs = self.origin[0] + (np.arange(nx) + 0.5) * self.res
+        ys = self.origin[1] + (np.arange(ny) + 0.5) * self.res
+        gx, gy = np.meshgrid(xs, ys)
+        clear = field_lookup(field, gx, gy)
+        free = clear > self.radius
+        gr, gc = self.cell(goal)
+        gr, gc = min(max(gr, 0), ny - 1), min(max(gc, 0), nx - 1)
+        free[gr, gc] = True
+        # edge weight: length, plus a mild push away from walls so the path keeps to the middle
+        penalty = 1.0 + 2.0 * np.clip(0.4 - (clear - self.radius), 0.0, 0.4)
+        idx = np.arange(ny * nx).reshape(ny, nx)
+        rows, cols, vals = [], [], []
+        for dr, dc in _NEIGHBOURS:
+            r0, r1 = max(0, -dr), ny - max(0, dr)
+            c0, c1 = max(0, -dc), nx - max(0, dc)
+            a = free[r0:r1, c0:c1] & free[r0 + dr:r1 + dr, c0 + dc:c1 + dc]
+            length = self.res * math.hypot(dr, dc)
+            wgt = 0.5 * length * (penalty[r0:r1, c0:c1] + penalty[r0 + dr:r1 + dr, c0 + dc:c1 + dc])
+            rows.append(idx[r0:r1, c0:c1][a])
+            cols.append(idx[r0 + dr:r1 + dr, c0 + dc:c1 + dc][a])
+            vals.append(wgt[a])
+        g = csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                       shape=(ny * nx, ny * nx))
+        self.cost = dijkstra(g, directed=True, indices=int(idx[gr, gc])).reshape(ny, nx)
+        self.field = field
+
+    def cell(self, p):
+        return (int(math.floor((p[1] - self.origin[1]) / self.res)),
+                int(math.floor((p[0] - self.origin[0]) / self.res)))
+
+    def centre(self, rc):
+        return np.array([self.origin[0] + (rc[1] + 0.5) * self.res,
+                         self.origin[1] + (rc[0] + 0.5) * self.res])
+
+    def carrot(self, pose) -> np.ndarray | None:
+        """The aim point for `pose`, or None when the goal is unreachable on this map."""
+        if self.cost is None:
+            return None
+        ny, nx = self.cost.shape
+        r, c = self.cell(pose)
+        if not (0 <= r < ny and 0 <= c < nx):
+            return None
+        if not np.isfinite(self.cost[r, c]):       # start cell blocked: nearest finite cell
+            r0, r1, c0, c1 = max(r - 3, 0), min(r + 4, ny), max(c - 3, 0), min(c + 4, nx)
+            win = self.cost[r0:r1, c0:c1]
+            if not np.isfinite(win).any():
+                return None
+            k = np.unravel_index(np.argmin(win), win.shape)
+            r, c = r0 + int(k[0]), c0 + int(k[1])
+        path = [(r, c)]
+        steps = int(self.lookahead / self.res) + 2
+        for _ in range(steps):
+            best, best_cost = None, self.cost[r, c]
+            for dr, dc in _NEIGHBOURS:
+                rr, cc = r + dr, c + dc
+                if 0 <= rr < ny and 0 <= cc < nx and self.cost[rr, cc] < best_cost:
+                    best, best_cost = (rr, cc), self.cost[rr, cc]
+            if best is None:
+                break
+            r, c = best
+            path.append(best)
+        pts = np.array([self.centre(p) for p in path])
+        p0 = np.asarray(pose[:2], dtype=float)
+        gl = np.asarray(self.goal)
+        if np.hypot(*(pts[-1] - gl)) < self.res and np.hypot(*(gl - p0)) <= self.lookahead:
+            pts[-1] = gl
+        dist = np.hypot(pts[:, 0] - p0[0], pts[:, 1] - p0[1])
+        cand = np.flatnonzero(dist <= self.lookahead)
+        # farthest candidate in line of sight (clearance > radius all along the segment)
+        for k in cand[::-1]:
+            n = max(2, int(dist[k] / 0.1))
+            s = np.linspace(0.0, 1.0, n)[:, None]
+            seg = p0[None, :] + s * (pts[k] - p0)[None, :]
+            if np.all(field_lookup(self.field, seg[:, 0], seg[:, 1]) > self.radius):
+                return pts[k]
+        return pts[min(1, len(pts) - 1)]

@@ -1,0 +1,59 @@
+"""The planner's tunables: one frozen dataclass, mapped from the scenario's `[planner]` table."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    # --- sampling (V_m ∩ V_d grid) and rollout -------------------------------------------------
+    v_samples: int = 20              # linear velocity samples across the window
+    w_samples: int = 21              # angular velocity samples (odd keeps the current w exact)
+    horizon_steps: int = 30          # rollout length in control periods (predict horizon)
+    window_time: float = 0.0         # t in eq 10 [s]; 0 -> the control period ctx.dt
+
+    # --- evaluation function weights (eq 13 / eq 16, paper values) ------------------------------
+    heading_weight: float = 0.5      # alpha
+    dist_weight: float = 0.2         # beta
+    velocity_weight: float = 0.1     # gamma
+    hide_weight: float = 0.2         # lambda (improved planner only)
+    dist_cap: float = 2.0            # D: dist value when no obstacle is on the arc [m]
+    dist_mode: str = "arc"           # "arc": free path length on the arc; "clearance": min gap
+    hide_constant: float = 10.0      # H: hide value when no AGV is within r_c [m]
+    hide_time: float = 2.0           # t of eq 17: look-ahead of the straight-line approximation [s]
+    hide_predict_neighbours: bool = True   # move neighbours along their own (v, w) for hide
+
+    # --- where heading aims ---------------------------------------------------------------------
+    heading_aim: str = "path"        # "path": carrot on the map's shortest path; "goal": bearing
+    nav_resolution: float = 0.1      # cost-to-go grid cell [m]
+    nav_refresh_s: float = 2.0       # rebuild the cost-to-go at most this often for a new map [s]
+    nav_lookahead: float = 3.0       # carrot distance along the path [m]
+
+    # --- obstacles ----------------------------------------------------------------------------
+    safety_margin: float = 0.05      # extra clearance kept from map obstacles [m]
+
+    # --- goal approach -------------------------------------------------------------------------
+    goal_decel: float = 0.5          # cap v by sqrt(2 a d_goal) so the AGV stops at the goal [m/s^2]
+    approach_radius: float = 1.0     # inside it, v is also scaled by cos(heading error) [m]
+
+    # --- no admissible sample: brake, then recover ---------------------------------------------
+    recovery_after_s: float = 2.0    # braking this long without a sample -> recovery mode [s]
+    recovery_duration_s: float = 2.0 # relaxed constraints during recovery [s]
+    recovery_horizon_steps: int = 10 # obstacle check horizon while recovering
+
+    # --- other AGVs (improved planner) ---------------------------------------------------------
+    reach_time: float = 1.0          # "next interval" of the neighbour's reachable region [s]
+    agv_margin: float = 0.05         # extra gap kept to the inflated reachable region [m]
+    stale_after_s: float = 0.5       # older neighbour info -> full-disc region at max speed [s]
+
+    # --- priority rules (improved planner) -----------------------------------------------------
+    crossing_lookahead: float = 3.0  # both AGVs within this path distance of the crossing [m]
+    crossing_min_angle_deg: float = 30.0   # headings closer than this are not a crossing
+    crossing_time_gap: float = 4.0   # arrival times at the crossing closer than this conflict [s]
+    yield_decel: float = 0.6         # deceleration used to stop before a crossing [m/s^2]
+    head_on_range: float = 5.0       # look for single-lane head-on conflicts up to here [m]
+    head_on_angle_deg: float = 60.0  # headings within this of opposite count as head-on
+    pass_margin: float = 0.1         # two AGVs pass side by side if half-width >= r1+r2+this [m]
+    retreat_search: float = 4.0      # how far behind itself a retreating AGV looks for room [m]
+    yield_timeout_s: float = 25.0    # give up waiting/retreating for one neighbour after this [s]
+    priority_cooldown_s: float = 5.0 # ...and ignore that conflict for this long [s]

@@ -1,0 +1,245 @@
+"""Priority rules of Section 4's special cases, detected from the own map + received states.
+
+(a) Crossing: the two AGVs' heading rays cross ahead of both, in free space, and they would reach
+    the crossing point at similar times: the lower-priority AGV caps its speed so it stops short
+    of the crossing (mode "yielding") until the higher one has passed the point.
+(b) Single-lane head-on: the other AGV is ahead, heading towards us, and the map between us has a
+    cross-section too narrow for both side by side (half-width < r1 + r2 + pass_margin). The
+    lower-priority AGV turns in place and drives back out of the narrow section to a free spot
+    beside the higher one's way (mode "retreating"), waits there ("yielding"), and resumes when
+    the higher one has passed it or no narrow section separates them any more.
+Priority: the larger number goes first; ties go to the lexicographically smaller id. The order is
+total, so waits cannot form a cycle; every wait also times out (then the conflict is ignored for
+a cool-down), so nothing waits forever.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from agv_agent.mapping.grid import DistanceField
+from agv_agent.planner import types as T
+from agv_agent.planner.critics import field_lookup
+from agv_agent.planner.params import PlannerParams
+from agv_agent.robot import RobotParams, wrap_angle
+
+PASSIVE = (T.ARRIVED, T.STOPPED)   # neighbours in these modes are not going anywhere
+
+
+def goes_first(prio_a: int, id_a: str, prio_b: int, id_b: str) -> bool:
+    """True if AGV a has precedence over b: larger priority, then smaller id."""
+    return prio_a > prio_b or (prio_a == prio_b and id_a < id_b)
+
+
+def half_width(field: DistanceField, pts: np.ndarray, normal, reach: float = 1.5) -> np.ndarray:
+    """Largest obstacle clearance on the free cross-section through each point (M, 2) along
+    `normal`: about half the local corridor width; 0 where the point itself is occupied."""
+    step = field.resolution
+    n = int(math.ceil(reach / step))
+    offs = np.arange(-n, n + 1) * step
+    px = pts[:, 0:1] + offs[None, :] * normal[0]
+    py = pts[:, 1:2] + offs[None, :] * normal[1]
+    d = field_lookup(field, px, py)
+    free = d > 0.0
+    right = np.logical_and.accumulate(free[:, n:], axis=1)
+    left = np.logical_and.accumulate(free[:, n::-1], axis=1)
+    return np.maximum(np.where(right, d[:, n:], 0.0).max(axis=1),
+                      np.where(left, d[:, n::-1], 0.0).max(axis=1))
+
+
+def point_segment_distance(p, a, b) -> float:
+    ab = np.subtract(b, a)
+    L2 = float(ab @ ab)
+    t = 0.0 if L2 < 1e-12 else float(np.clip(np.subtract(p, a) @ ab / L2, 0.0, 1.0))
+    return float(np.hypot(*(np.asarray(a) + t * ab - p)))
+
+
+@dataclass
+class Decision:
+    """What the rules ask of this cycle: a mode, a speed cap, optionally a temporary goal."""
+
+    mode: str = T.DRIVING
+    v_cap: float = math.inf
+    goal: np.ndarray | None = None
+    hold: bool = False            # stand still (waiting at the retreat spot)
+
+
+@dataclass
+class Retreat:
+    other: str                    # the higher-priority AGV we make room for
+    target: np.ndarray | None     # where to wait (None: wait where we are)
+    away: np.ndarray              # unit vector pointing from the other AGV to us at the start
+    since: float
+    waiting: bool = False
+
+
+class PriorityRules:
+    """Stateful per-AGV rule engine; `decide(ctx)` once per cycle."""
+
+    def __init__(self, params: PlannerParams, robot: RobotParams):
+        self.p = params
+        self.robot = robot
+        self.retreat: Retreat | None = None
+        self.cooldown: dict[str, float] = {}        # other id -> ignore its conflicts until t
+        self.yield_since: dict[str, float] = {}     # other id -> start of the current wait
+
+    # ------------------------------------------------------------------ helpers
+    def higher(self, ctx: T.PlanContext):
+        """Neighbours in range that go before us and are still on their way."""
+        for nb in ctx.neighbours:
+            if nb.mode in PASSIVE or self.cooldown.get(nb.id, -math.inf) > ctx.t:
+                continue
+            if not goes_first(nb.priority, nb.id, ctx.priority, ctx.agent_id):
+                continue
+            if math.hypot(nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1]) > ctx.comm_range:
+                continue
+            yield nb
+
+    def narrow_between(self, ctx, nb) -> bool:
+        """A cross-section on the segment between us is too narrow for both side by side, and
+        no wall separates us (an occupied point on the segment)."""
+        p = np.asarray(ctx.pose[:2], dtype=float)
+        q = np.asarray(nb.pose[:2], dtype=float)
+        d = float(np.hypot(*(q - p)))
+        if d < 1e-6:
+            return False
+        u = (q - p) / d
+        s = np.arange(0.0, d, 0.1)
+        pts = p[None, :] + s[:, None] * u[None, :]
+        if np.any(field_lookup(ctx.field, pts[:, 0], pts[:, 1]) <= 0.0):
+            return False
+        hw = half_width(ctx.field, pts, (-u[1], u[0]))
+        return bool(np.any(hw < self.robot.radius + nb.radius + self.p.pass_margin))
+
+    def is_head_on(self, ctx, nb) -> bool:
+        d = math.hypot(nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1])
+        if d > self.p.head_on_range:
+            return False
+        th, thj = float(ctx.pose[2]), nb.pose[2]
+        opposite = math.cos(thj - th) < -math.cos(math.radians(self.p.head_on_angle_deg))
+        to_nb = math.atan2(nb.pose[1] - ctx.pose[1], nb.pose[0] - ctx.pose[0])
+        ahead = math.cos(wrap_angle(to_nb - th)) > 0.0
+        i_ahead = math.cos(wrap_angle(to_nb + math.pi - thj)) > 0.0
+        return opposite and ahead and i_ahead and self.narrow_between(ctx, nb)
+
+    def retreat_target(self, ctx, nb):
+        """A free spot behind us, out of the narrow section and beside the other's way."""
+        r_i, r_j = self.robot.radius, nb.radius
+        p = np.asarray(ctx.pose[:2], dtype=float)
+        q = np.asarray(nb.pose[:2], dtype=float)
+        d = float(np.hypot(*(p - q)))
+        away = (p - q) / max(d, 1e-6)
+        normal = np.array([-away[1], away[0]])
+        s = np.arange(0.0, d + self.p.retreat_search, 0.1)
+        pts = q[None, :] + s[:, None] * away[None, :]
+        hw = half_width(ctx.field, pts, normal)
+        narrow = hw < r_i + r_j + self.p.pass_margin
+        between = (s >= r_j) & (s <= d + r_i)
+        idx = np.flatnonzero(narrow & between)
+        if idx.size == 0:
+            return None, away
+        k = idx[-1]                                   # the narrow spot nearest to us
+        while k < s.size and narrow[k]:
+            k += 1
+        if k >= s.size:
+            return None, away                         # no room found behind us: just wait
+        s_t = max(s[k] + r_i + self.p.agv_margin, d)
+        base = q + s_t * away
+        lat = r_i + r_j + self.p.agv_margin
+        goal_j = np.asarray(nb.goal, dtype=float)
+        best, best_score = None, -math.inf
+        for kk in (0, 1, -1, 2, -2):
+            c = base + kk * lat * normal
+            path = base[None, :] + np.linspace(0.0, 1.0, 6)[:, None] * (c - base)[None, :]
+            clear = field_lookup(ctx.field, path[:, 0], path[:, 1])
+            if np.any(clear < r_i + self.p.safety_margin + 0.05):
+                continue
+            score = min(point_segment_distance(c, q, goal_j), 2.0 * lat) - 0.05 * abs(kk)
+            if score > best_score:
+                best, best_score = c, score
+        return best, away
+
+    # ------------------------------------------------------------------ the rules
+    def decide(self, ctx: T.PlanContext) -> Decision:
+        dec = self.continue_retreat(ctx)
+        if dec is not None:
+            return dec
+        for nb in self.higher(ctx):
+            if self.is_head_on(ctx, nb):
+                target, away = self.retreat_target(ctx, nb)
+                self.retreat = Retreat(nb.id, target, away, ctx.t)
+                dec = self.continue_retreat(ctx)
+                if dec is not None:
+                    return dec
+        return self.crossing(ctx)
+
+    def continue_retreat(self, ctx) -> Decision | None:
+        r = self.retreat
+        if r is None:
+            return None
+        nb = next((n for n in ctx.neighbours if n.id == r.other), None)
+        done = nb is None or nb.mode in PASSIVE
+        if not done and ctx.t - r.since > self.p.yield_timeout_s:
+            self.cooldown[r.other] = ctx.t + self.p.priority_cooldown_s
+            done = True
+        if not done:
+            rel = np.array([nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1]])
+            passed = float(rel @ r.away) > 0.0 or float(np.hypot(*rel)) > self.p.head_on_range
+            done = passed or not self.narrow_between(ctx, nb)
+        if done:
+            self.retreat = None
+            return None
+        if r.target is None:
+            return Decision(mode=T.YIELDING, v_cap=0.0, hold=abs(ctx.v) < 0.05)
+        d = math.hypot(r.target[0] - ctx.pose[0], r.target[1] - ctx.pose[1])
+        if r.waiting or d <= self.robot.goal_tolerance:
+            r.waiting = True
+            return Decision(mode=T.YIELDING, v_cap=0.0, goal=r.target, hold=abs(ctx.v) < 0.05)
+        # turn in place first, then drive out
+        err = wrap_angle(math.atan2(r.target[1] - ctx.pose[1], r.target[0] - ctx.pose[0])
+                         - ctx.pose[2])
+        return Decision(mode=T.RETREATING, v_cap=self.robot.v_max * max(math.cos(err), 0.0),
+                        goal=r.target)
+
+    def crossing(self, ctx) -> Decision:
+        """Rule (a): slow down to stop before the crossing point of a higher AGV's way."""
+        p = np.asarray(ctx.pose[:2], dtype=float)
+        th = float(ctx.pose[2])
+        u = np.array([math.cos(th), math.sin(th)])
+        sin_min = math.sin(math.radians(self.p.crossing_min_angle_deg))
+        cap = math.inf
+        active = set()
+        for nb in self.higher(ctx):
+            uj = np.array([math.cos(nb.pose[2]), math.sin(nb.pose[2])])
+            cross = float(u[0] * uj[1] - u[1] * uj[0])
+            if abs(cross) < sin_min:
+                continue
+            r = np.array([nb.pose[0], nb.pose[1]]) - p
+            s_i = float(r[0] * uj[1] - r[1] * uj[0]) / cross
+            s_j = float(r[0] * u[1] - r[1] * u[0]) / cross
+            clear = (self.robot.radius + nb.radius + self.p.agv_margin) / abs(cross)
+            reach = self.p.crossing_lookahead + clear
+            if not (clear < s_i <= reach and -clear < s_j <= reach):
+                continue
+            t_i = s_i / max(ctx.v, 0.3)
+            t_j = max(s_j, 0.0) / max(nb.v, 0.3)
+            if t_j - t_i > self.p.crossing_time_gap:
+                continue               # we are through long before it arrives
+            x = p + s_i * u
+            if field_lookup(ctx.field, x[0:1], x[1:2])[0] <= self.robot.radius:
+                continue               # the rays cross inside an obstacle: no shared crossing
+            since = self.yield_since.setdefault(nb.id, ctx.t)
+            if ctx.t - since > self.p.yield_timeout_s:
+                self.cooldown[nb.id] = ctx.t + self.p.priority_cooldown_s
+                continue
+            active.add(nb.id)
+            stop = max(s_i - clear - self.p.pass_margin, 0.0)
+            cap = min(cap, math.sqrt(2.0 * self.p.yield_decel * stop))
+        for k in list(self.yield_since):
+            if k not in active:
+                del self.yield_since[k]
+        if active:
+            return Decision(mode=T.YIELDING, v_cap=cap)
+        return Decision()
