@@ -129,7 +129,8 @@ class CameraMapper:
             far = far * (float(intrinsics["range_max"]) / np.linalg.norm(far, axis=1))[:, None]
             ends = np.concatenate([points, origin + far])
         change = self.map.insert_rays(origin, ends, points[keep])
-        if self.flat.apply(change):
+        occ_changed, known_changed = self.flat.apply(change)
+        if occ_changed or (known_changed and p.unknown_policy == "occupied"):
             self._field = None
         self.frames += 1
         return True

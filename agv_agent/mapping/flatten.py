@@ -73,18 +73,20 @@ class FlatGrid:
         ok = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
         return rows[ok], cols[ok]
 
-    def apply(self, change: MapChange) -> bool:
-        """Fold one scan's voxel changes into the counts. True when the occupancy changed."""
-        dirty = False
-        for keys, grid, step in ((change.became_occupied, self.occupied_count, 1),
-                                 (change.became_free, self.occupied_count, -1),
-                                 (change.became_known, self.known_count, 1)):
+    def apply(self, change: MapChange) -> tuple[bool, bool]:
+        """Fold one scan's voxel changes into the counts.
+
+        Returns (occupancy changed, observed area changed) for the cells in the grid."""
+        changed = [False, False]
+        for keys, grid, step, which in ((change.became_occupied, self.occupied_count, 1, 0),
+                                        (change.became_free, self.occupied_count, -1, 0),
+                                        (change.became_known, self.known_count, 1, 1)):
             if len(keys):
                 r, c = self.cells_of(keys)
                 if len(r):
                     np.add.at(grid, (r, c), step)
-                    dirty = True
-        return dirty
+                    changed[which] = True
+        return changed[0], changed[1]
 
     def occupied(self, unknown_is_occupied: bool = False) -> np.ndarray:
         occ = self.occupied_count > 0

@@ -130,17 +130,24 @@ class OccupancyMap3D:
             total = int(n.sum())
             if total == 0:
                 continue
-            ray = np.repeat(np.arange(len(n)), n)
-            j = np.arange(total) - np.repeat(np.cumsum(n) - n, n)
-            up = step[ray] > 0
-            k0a = k0[ray, a]
-            plane = np.where(up, k0a + 1 + j, k0a - j)        # boundary index crossed
-            t = (plane - s[ray, a]) / d[ray, a]
-            for b in range(3):
-                if b == a:
-                    cols[b].append(np.where(up, plane, plane - 1))  # exact: voxel entered
-                else:
-                    cols[b].append(np.floor(s[ray, b] + t * d[ray, b]).astype(np.int64))
+            sgn = np.sign(step)
+            # The j-th boundary plane ray r crosses along axis a is first[r] + sgn[r] * j.
+            # Over the flat crossing index i (j = i - offset[r]) that is A[r] + sgn[r] * i,
+            # so per-ray values are expanded once with np.repeat and no j array is built.
+            offset = np.cumsum(n) - n
+            plane = np.repeat(k0[:, a] + (step > 0) - sgn * offset, n) \
+                + np.repeat(sgn, n) * np.arange(total)
+            going_down = np.repeat(step < 0, n)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                for b in range(3):
+                    if b == a:   # exact along the crossing axis: the voxel entered
+                        cols[b].append(plane - going_down)
+                        continue
+                    # the other coordinate on that plane: s_b + (plane - s_a) * d_b / d_a
+                    slope = d[:, b] / d[:, a]
+                    icpt = s[:, b] - s[:, a] * slope
+                    cols[b].append(np.floor(np.repeat(icpt, n) + plane * np.repeat(slope, n))
+                                   .astype(np.int64))
         return [np.concatenate(c) for c in cols]
 
     def insert_rays(self, origin, free_ends: np.ndarray, hits: np.ndarray) -> MapChange:
@@ -203,19 +210,25 @@ class OccupancyMap3D:
         """Clip segments origin -> ends to the stored box (slab method); drop those outside."""
         lo = self.key_min * self.resolution
         hi = (self.key_max + 1) * self.resolution
-        delta = ends - origin
+        o = origin.reshape(3)
+        delta = ends - o
         with np.errstate(divide="ignore", invalid="ignore"):
-            ta, tb = (lo - origin) / delta, (hi - origin) / delta
-        inside = (origin >= lo) & (origin < hi)
-        t_in = np.where(delta == 0, np.where(inside, -np.inf, np.inf), np.minimum(ta, tb))
-        t_out = np.where(delta == 0, np.where(inside, np.inf, -np.inf), np.maximum(ta, tb))
-        t0 = np.maximum(t_in.max(axis=1), 0.0)
-        t1 = np.minimum(t_out.min(axis=1), 1.0)
+            t_hi = (hi - o) / delta
+            t_lo = (lo - o) / delta
+        exit_t = np.where(delta > 0, t_hi, np.where(delta < 0, t_lo, np.inf))
+        t1 = np.minimum(exit_t.min(axis=1), 1.0)
+        if np.all((o >= lo) & (o < hi)):          # the usual case: the camera is in the box
+            t0 = np.zeros(len(delta))
+        else:
+            enter_t = np.where(delta > 0, t_lo, np.where(delta < 0, t_hi, -np.inf))
+            outside = (o < lo) | (o >= hi)
+            blocked = np.any((delta == 0) & outside, axis=1)
+            t0 = np.where(blocked, np.inf, np.maximum(enter_t.max(axis=1), 0.0))
         ok = t0 < t1
         shrink = 1e-9  # stay strictly inside the box at the clipped ends
         t0, t1 = t0[ok] + shrink, t1[ok] - shrink
         d = delta[ok]
-        return origin + t0[:, None] * d, origin + t1[:, None] * d
+        return o + t0[:, None] * d, o + t1[:, None] * d
 
     def _inside(self, keys):
         return np.all((keys >= self.key_min) & (keys <= self.key_max), axis=1)

@@ -102,14 +102,28 @@ def test_ray_traversal_matches_dense_sampling():
     rng = np.random.default_rng(2)
     s = rng.uniform(-1, 1, (60, 3))
     e = s + rng.uniform(-1, 1, (60, 3))
-    keys = m.ray_keys(s, e)
-    got = set(map(tuple, keys.tolist()))
-    t = np.linspace(0.0, 1.0, 100001)      # fine enough to catch the corners a ray clips
-    dense = set()
-    for a, b in zip(s, e):
-        pts = a + t[:, None] * (b - a)
-        dense |= set(map(tuple, np.floor(pts / 0.1).astype(int).tolist()))
-    assert got == dense
+
+    def code(k):                                    # one int per key, for fast set algebra
+        k = np.asarray(k) + 1000
+        return (k[..., 0] * 4096 + k[..., 1]) * 4096 + k[..., 2]
+
+    got = np.unique(code(m.ray_keys(s, e)))
+    t = np.linspace(0.0, 1.0, 100001)[None, :, None]  # fine enough for the corners a ray clips
+    dense = np.unique(code(np.floor((s[:, None] + t * (e - s)[:, None]) / 0.1).astype(np.int64)))
+    assert np.array_equal(got, dense)
+
+
+def test_the_stored_box_crops_rays_even_from_outside_it():
+    # only z >= 0.5 is stored; the ray starts below, at the camera, and climbs into the box
+    m = OccupancyMap3D(0.1, key_min=(-100, -100, 5), key_max=(100, 100, 20))
+    s, e = np.array([0.01, 0.02, 0.3]), np.array([[2.03, 0.41, 0.93]])
+    m.insert_rays(s, e, e)
+    t = np.linspace(0.0, 1.0, 100001)[:, None]
+    dense = set(map(tuple, np.floor((s + t * (e[0] - s)) / 0.1).astype(int).tolist()))
+    assert set(map(tuple, m.known_keys().tolist())) == {k for k in dense if k[2] >= 5}
+    assert set(map(tuple, m.occupied_keys().tolist())) == {(20, 4, 9)}
+    m.insert_rays(s, np.array([[1.0, 0.0, 0.1]]), EMPTY)        # never enters the box
+    assert len(m.known_keys()) == len({k for k in dense if k[2] >= 5})
 
 
 def test_memory_grows_with_observed_volume_not_world_area():
@@ -144,7 +158,7 @@ def test_flat_grid_projects_band_voxels_onto_known_cells():
                      [40, 40, 7]])      # 0.75 m: above the band
     change = MapChange(keys, np.zeros((0, 3), int), keys)
     ortho = FlatGrid((0.0, 0.0), (50, 50), 0.1, 0.1, (0.1, 0.5), 90.0, 0.0)
-    assert ortho.apply(change)
+    assert ortho.apply(change) == (True, True)
     assert list(zip(*np.nonzero(ortho.occupied()))) == [(20, 10)]
     oblique = FlatGrid((0.0, 0.0), (50, 50), 0.1, 0.1, (0.1, 0.5), 60.0, 0.0)
     oblique.apply(change)                # x' = 1.05 - 0.25 cot 60 = 0.906 -> column 9
@@ -154,7 +168,8 @@ def test_flat_grid_projects_band_voxels_onto_known_cells():
     fine.apply(change)
     assert sorted(zip(*np.nonzero(fine.occupied()))) == [(40, 20), (40, 21), (41, 20), (41, 21)]
     # an occupied voxel going free removes it again
-    fine.apply(MapChange(np.zeros((0, 3), int), keys[:1], np.zeros((0, 3), int)))
+    assert fine.apply(MapChange(np.zeros((0, 3), int), keys[:1], np.zeros((0, 3), int))) \
+        == (True, False)
     assert not fine.occupied().any()
     assert fine.occupied(unknown_is_occupied=True).sum() == 100 * 100 - 4
 
