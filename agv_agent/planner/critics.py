@@ -47,13 +47,27 @@ class Critic:
 
 
 def field_lookup(field, x, y):
-    """DistanceField.distance_at without the per-call checks, for (S, K) arrays; outside -> 0."""
+    """Bilinear DistanceField.distance_at for arrays of any shape; outside the grid -> 0.
+
+    Interpolating between cell centres keeps clearances smooth along a rollout: with the
+    nearest-cell lookup a trajectory's clearance jumps by up to ~0.7 cell, which flips
+    samples in and out of legality near obstacles.
+    """
     h, w = field.dist.shape
-    col = np.floor((x - field.origin[0]) * (1.0 / field.resolution)).astype(np.int64)
-    row = np.floor((y - field.origin[1]) * (1.0 / field.resolution)).astype(np.int64)
-    inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
-    d = field.dist[np.clip(row, 0, h - 1), np.clip(col, 0, w - 1)]
-    return np.where(inside, d, 0.0)
+    u = (np.asarray(x) - field.origin[0]) * (1.0 / field.resolution) - 0.5
+    v = (np.asarray(y) - field.origin[1]) * (1.0 / field.resolution) - 0.5
+    c0 = np.floor(u)
+    r0 = np.floor(v)
+    fu, fv = u - c0, v - r0
+    c0 = c0.astype(np.int64)
+    r0 = r0.astype(np.int64)
+    inside = (r0 >= -1) & (r0 < h) & (c0 >= -1) & (c0 < w)
+    ca, cb = np.clip(c0, 0, w - 1), np.clip(c0 + 1, 0, w - 1)
+    ra, rb = np.clip(r0, 0, h - 1), np.clip(r0 + 1, 0, h - 1)
+    d = field.dist
+    top = d[ra, ca] * (1.0 - fu) + d[ra, cb] * fu
+    bot = d[rb, ca] * (1.0 - fu) + d[rb, cb] * fu
+    return np.where(inside, top * (1.0 - fv) + bot * fv, 0.0)
 
 
 class HeadingCritic(Critic):
@@ -115,12 +129,16 @@ class ObstacleCritic(Critic):
 
     def prepare(self, ctx, cand):
         inflate = self.robot.radius + self.margin
+        x0, y0, th0 = (float(a) for a in ctx.pose)
+        here = float(field_lookup(ctx.field, np.array([x0]), np.array([y0]))[0]) - inflate
+        # inside the margin already (pushed in, or map noise): allow what does not go deeper,
+        # so the AGV can leave; real contact (margin used up) stays illegal
+        self.limit = min(0.0, max(here - 0.01, -self.margin))
         self.per_step = field_lookup(ctx.field, cand.traj[:, :, 0], cand.traj[:, :, 1]) - inflate
         self.clear = self.per_step.min(axis=1)
         if self.mode == "clearance":
             self.dist = np.clip(self.clear, 0.0, self.cap)
             return
-        x0, y0, th0 = (float(a) for a in ctx.pose)
         moving = np.abs(cand.v) > 1e-6
         kappa = np.where(moving, cand.w / np.where(moving, cand.v, 1.0), 0.0)[:, None]
         # a turn in place goes nowhere: judge it by the straight way out after the rotation
@@ -133,7 +151,7 @@ class ObstacleCritic(Critic):
         fy = np.where(small, s * np.sin(th), (np.cos(th) - np.cos(th + kappa * s)) / safe_k)
         sign = np.where(cand.v < 0.0, -1.0, 1.0)[:, None]
         c = field_lookup(ctx.field, x0 + sign * fx, y0 + sign * fy) - inflate
-        hit = c <= 0.0
+        hit = c < self.limit
         first = np.where(hit.any(axis=1), hit.argmax(axis=1), -1)
         self.dist = np.where(first >= 0, self.arc_s[np.maximum(first, 0)] - self.arc_s[0],
                              self.cap)
@@ -143,9 +161,9 @@ class ObstacleCritic(Critic):
 
     def illegal(self, ctx, cand):
         if cand.relaxed:
-            hit = self.per_step[:, :self.recovery_steps].min(axis=1) <= 0.0
+            hit = self.per_step[:, :self.recovery_steps].min(axis=1) < self.limit
             return {"collision": hit}
-        return {"collision": self.clear <= 0.0,
+        return {"collision": self.clear < self.limit,
                 "admissible": ~admissible(cand.v, cand.w, self.dist, self.robot)}
 
 
