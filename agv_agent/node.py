@@ -39,6 +39,7 @@ class AgentOptions:
     sense_timeout_s: float = 1.0        # no sense for this long: command zero (brake)
     world_timeout_s: float = 15.0       # no sense for this long: the world is gone, exit
     stats_every_s: float = 1.0          # sim time between stats messages
+    plan_scores: bool = False           # add samples and per-critic scores to `plan`
 
 
 class ConfigError(RuntimeError):
@@ -185,10 +186,13 @@ class AgentNode:
                     pub_cmd.put(last_cmd)
                 continue
             neighbours = self._neighbours(sense, dt)
-            want = pub_plan.matching_status.matching
-            out = self.brain.step(sense, neighbours, want_scores=want)
+            # plans go out only while someone listens; per-critic scores (420 samples x each
+            # critic, ~half the fleet's CPU when encoded every cycle) only when asked for
+            want_plan = pub_plan.matching_status.matching
+            want_scores = want_plan and self.opts.plan_scores
+            out = self.brain.step(sense, neighbours, want_scores=want_scores)
             pub_state.put(protocol.encode("state", **out.state))
-            if want:
+            if want_plan:
                 pub_plan.put(self._plan_message(sense, out))
             last_tick = sense["tick"]
             last_cmd = protocol.encode("cmd", tick=last_tick, v=out.v, w=out.w)

@@ -143,6 +143,7 @@ _TICK = F("int", lo=0, hi=2**62)
 _TIME = F("float", lo=0.0, hi=1e9)
 _ID = F("str", max_len=_MAX_ID_LEN)
 _SPEED = F("float", lo=-100.0, hi=100.0)
+_ID_ITEM = F("str", max_len=_MAX_ID_LEN)
 
 SCHEMAS: dict[str, dict[str, F]] = {
     # world -> agent, every control period
@@ -222,6 +223,24 @@ SCHEMAS: dict[str, dict[str, F]] = {
 }
 
 
+def _numbers(values, integers: bool, spec: F, path: str) -> None:
+    """Validate a flat list of numbers in one pass (hot: trajectories, truth, link tables)."""
+    for x in values:
+        tx = type(x)
+        if tx is float:
+            if integers:
+                raise ProtocolError(f"{path}: expected integers")
+        elif tx is not int:
+            raise ProtocolError(f"{path}: expected numbers, got {tx.__name__}")
+    if not values:
+        return
+    lo, hi = min(values), max(values)
+    if not (math.isfinite(lo) and math.isfinite(hi)) or any(x != x for x in values):
+        raise ProtocolError(f"{path}: not finite")
+    if (spec.lo is not None and lo < spec.lo) or (spec.hi is not None and hi > spec.hi):
+        raise ProtocolError(f"{path}: values out of range [{spec.lo}, {spec.hi}]")
+
+
 def _check(spec: F, value, path: str):
     k = spec.kind
     if k == "any":
@@ -258,13 +277,15 @@ def _check(spec: F, value, path: str):
         if spec.n is not None and len(value) != spec.n:
             raise ProtocolError(f"{path}: expected {spec.n} items, got {len(value)}")
         if k == "strs":
-            return [_check(F("str", max_len=_MAX_ID_LEN), x, f"{path}[{i}]")
-                    for i, x in enumerate(value)]
-        item = F("float" if k == "floats" else "int", lo=spec.lo, hi=spec.hi)
+            return [_check(_ID_ITEM, x, f"{path}[{i}]") for i, x in enumerate(value)]
         if spec.cols is not None:
-            row = F("floats", n=spec.cols, lo=spec.lo, hi=spec.hi)
-            return [_check(row, r, f"{path}[{i}]") for i, r in enumerate(value)]
-        return [_check(item, x, f"{path}[{i}]") for i, x in enumerate(value)]
+            for i, row in enumerate(value):
+                if not isinstance(row, (list, tuple)) or len(row) != spec.cols:
+                    raise ProtocolError(f"{path}[{i}]: expected {spec.cols} numbers")
+                _numbers(row, k == "ints", spec, f"{path}[{i}]")
+            return [list(r) for r in value]
+        _numbers(value, k == "ints", spec, path)
+        return list(value)
     if k == "map":
         if not isinstance(value, dict) or len(value) > spec.max_len:
             raise ProtocolError(f"{path}: expected map")

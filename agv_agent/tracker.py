@@ -83,6 +83,7 @@ class MpcParams:
     eps_abs: float = 3e-4                    # OSQP tolerances (1e-3 leaves ~5 mm on an S-curve)
     eps_rel: float = 3e-4
     check_termination: int = 5               # OSQP tests convergence every N iterations
+    adaptive_rho_interval: int = 25          # OSQP iterations between rho updates (fixed)
     warm_start: bool = True                  # start from the shifted previous solution
 
     def __post_init__(self):
@@ -229,6 +230,10 @@ class MpcTracker:
             warm_starting=p.warm_start, polishing=False,
             max_iter=p.max_iter, eps_abs=p.eps_abs, eps_rel=p.eps_rel,
             check_termination=p.check_termination,
+            # OSQP's default (0) picks the rho-update interval from the measured setup time,
+            # so the iterates would depend on machine load; a fixed interval keeps lockstep
+            # runs reproducible (DESIGN §6).
+            adaptive_rho_interval=p.adaptive_rho_interval,
             time_limit=p.time_limit_s if p.time_limit_s > 0 else _NO_TIME_LIMIT)
         self._setup_args = (hess, amat)
 

@@ -83,7 +83,8 @@ def cmd_run(args) -> int:
     opts = RunOptions(scenario_arg=args.scenario, out=Path(args.out), ns=args.ns,
                       realtime=args.realtime, seed=args.seed, planner=args.planner,
                       tracker=args.tracker, map=args.map_kind, radio=args.radio,
-                      record=not args.no_record, rerun=args.rerun, quiet=args.quiet)
+                      record=not args.no_record, rerun=args.rerun, quiet=args.quiet,
+                      plan_scores=args.plan_scores)
     code, summary = run_fleet(sc, opts, stop)
     if summary is not None and not args.quiet:
         print_table(summary, Path(args.out))
@@ -116,7 +117,7 @@ def cmd_agent(args) -> int:
     stop = threading.Event()
     install_stop_handlers(stop)
     opts = AgentOptions(agent_id=args.id, ns=args.ns, config_timeout_s=args.config_timeout,
-                        world_timeout_s=args.world_timeout)
+                        world_timeout_s=args.world_timeout, plan_scores=args.plan_scores)
     return run_agent(opts, config_from_args(args), stop)
 
 
@@ -168,6 +169,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--rerun", metavar="DEST",
                    help="stream live to rerun: a .rrd path, or 'spawn'/'connect' for a viewer")
     p.add_argument("--quiet", action="store_true", help="no progress, no table")
+    p.add_argument("--plan-scores", action="store_true",
+                   help="agents add every sample's per-critic scores to their plan messages "
+                        "(for the viewer; costs about half the fleet's CPU)")
     _add_kind_flags(p)
     p.set_defaults(func=cmd_run)
 
@@ -190,6 +194,8 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                    help="seconds to look for the world at start (default 60)")
     p.add_argument("--world-timeout", type=float, default=15.0,
                    help="exit when the world is silent this long (default 15)")
+    p.add_argument("--plan-scores", action="store_true",
+                   help="add every sample's per-critic scores to the plan messages")
     add_zenoh_arguments(p)
     p.set_defaults(func=cmd_agent)
 

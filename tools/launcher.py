@@ -27,6 +27,7 @@ from agv_tools.summary import SummaryBuilder
 from world_sim.scenario import Scenario
 
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+SUMMARY_TYPES = ("events", "truth", "state", "stats")
 
 
 def free_port() -> int:
@@ -50,6 +51,7 @@ class RunOptions:
     rerun: str | None = None               # stream live to a rerun viewer / .rrd (issue 7)
     progress: bool = True
     quiet: bool = False
+    plan_scores: bool = False
     start_timeout_s: float = 120.0         # N Python processes importing numpy on 2 cores
     end_timeout_s: float = 20.0            # after run_end, how long children may take to exit
     wall_timeout_s: float | None = None    # give up on a run that takes longer than this
@@ -109,9 +111,11 @@ class Fleet:
             self.start_agent(a.id)
 
     def start_agent(self, agent_id: str) -> None:
-        self._spawn(agent_id, _child_argv("agent", "--id", agent_id, "--ns", self.opts.ns,
-                                          "--connect", self.endpoint,
-                                          "--listen", "tcp/127.0.0.1:0"))
+        argv = _child_argv("agent", "--id", agent_id, "--ns", self.opts.ns,
+                           "--connect", self.endpoint, "--listen", "tcp/127.0.0.1:0")
+        if self.opts.plan_scores:
+            argv.append("--plan-scores")
+        self._spawn(agent_id, argv)
 
     def kill(self, name: str) -> None:
         p = self.procs.get(name)
@@ -159,6 +163,8 @@ def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[in
         if watch.recorder is not None:
             watch.recorder.on_sample(key, payload)
         msg_type = keys.message_type(key)
+        if msg_type not in SUMMARY_TYPES and live_view is None:
+            return   # the summary needs only these; decoding camera frames here costs a core
         if msg_type is None or msg_type == "config":
             return
         msg = protocol.decode(msg_type, payload, watch.drops)

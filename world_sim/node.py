@@ -163,10 +163,9 @@ class WorldNode:
             table = self.sim.links()
             self._publish_tick_outputs(table)
             expected = [i for i in self.ids if i not in self.sim.lost]
-            for i in expected:
-                self._send_sense(i, table, answered)
+            sent = {i: self._send_sense(i, table, answered) for i in expected}
             if self.opts.mode == "lockstep":
-                answered = self._collect_lockstep(expected, table, answered)
+                answered = self._collect_lockstep(expected, sent)
             else:
                 next_wall += dt
                 answered = self._collect_realtime(expected, next_wall)
@@ -179,17 +178,20 @@ class WorldNode:
                 self._publish_tick_outputs(self.sim.links())
                 return reason
 
-    def _send_sense(self, agent: str, table: dict, answered: set) -> None:
+    def _send_sense(self, agent: str, table: dict, answered: set) -> bytes:
         row = table.get(agent, {})
         if self.opts.mode == "lockstep":  # only senders whose state of the last tick exists
             row = {tx: link for tx, link in row.items() if tx in answered}
-        self.pub_sense[agent].put(protocol.encode("sense", **self.sim.sense(agent, row)))
+        payload = protocol.encode("sense", **self.sim.sense(agent, row))
+        self.pub_sense[agent].put(payload)
+        return payload
 
-    def _collect_lockstep(self, expected, table, answered) -> set:
+    def _collect_lockstep(self, expected, sent: dict[str, bytes]) -> set:
+        """Wait for every live agent's cmd of this tick; resend the same sense bytes to the
+        silent ones (rendering again would draw new noise and break reproducibility)."""
         tick = self.sim.tick
         start = time.monotonic()
         last_send = start
-        cache = {}
         with self.inbox.cond:
             while not self.stop.is_set():
                 live = self.inbox.live
@@ -205,10 +207,7 @@ class WorldNode:
                 if now - last_send > self.opts.resend_s:   # a sense may have been lost
                     last_send = now
                     for i in missing:
-                        cache.setdefault(i, protocol.encode(
-                            "sense", **self.sim.sense(i, {tx: ln for tx, ln in table.get(
-                                i, {}).items() if tx in answered})))
-                        self.pub_sense[i].put(cache[i])
+                        self.pub_sense[i].put(sent[i])
                 self.inbox.cond.wait(0.05)
             done = set()
             for i in expected:

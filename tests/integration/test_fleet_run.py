@@ -1,0 +1,86 @@
+"""`agv-fleet run` end to end: a world and one process per AGV over real Zenoh on loopback."""
+import json
+import signal
+import subprocess
+import time
+
+import pytest
+
+from agv_tools.summary import without_timing
+from fleet import alive, children_of, cli, run, run_fleet
+
+pytestmark = pytest.mark.integration
+
+
+def test_one_agv_reaches_its_goal_around_a_pillar(tmp_path):
+    s = run_fleet("pillar", tmp_path, "--planner", "baseline", "--map", "prior")
+    a = s["agents"]["agv1"]
+    assert s["success"] and a["reached"] and not s["collisions"]
+    assert a["min_obstacle_clearance_m"] > 0
+    assert a["path_length_m"] > 6.0          # it went around, not through, the pillar
+
+
+def test_paper_random_baseline_runs_to_completion_and_writes_its_files(tmp_path):
+    s = run_fleet("paper-random", tmp_path, "--planner", "baseline", "--map", "prior")
+    for name in ("summary.json", "fleet.mcap", "trajectories.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert s["scenario"] == "paper-random" and s["planner"] == "baseline"
+    assert s["mode"] == "lockstep" and s["end_reason"] in ("all_arrived", "all_stopped",
+                                                           "timeout")
+    assert set(s["agents"]) == {"agv1", "agv2", "agv3"}
+    for key in ("success", "collisions", "min_separation_m", "makespan_s", "timing"):
+        assert key in s
+    assert all(code == 0 for code in s["exit_codes"].values()), s["exit_codes"]
+
+
+def test_two_lockstep_runs_of_one_seed_are_identical(tmp_path):
+    a = run_fleet("paper-random", tmp_path / "a", "--planner", "baseline", "--map", "prior",
+                  "--seed", "3")
+    b = run_fleet("paper-random", tmp_path / "b", "--planner", "baseline", "--map", "prior",
+                  "--seed", "3")
+    a.pop("exit_codes"), b.pop("exit_codes")
+    assert json.dumps(without_timing(a), sort_keys=True) == json.dumps(without_timing(b),
+                                                                      sort_keys=True)
+    c = run_fleet("paper-random", tmp_path / "c", "--planner", "baseline", "--map", "prior",
+                  "--seed", "4")
+    assert without_timing(c)["agents"] != without_timing(a)["agents"]   # the seed matters
+
+
+def test_sigint_to_the_launcher_leaves_no_child_process(tmp_path):
+    p = subprocess.Popen(cli("run", "paper-random", "--out", str(tmp_path), "--realtime",
+                             "--map", "prior"),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        # the launcher starts 1 world + 3 agents; wait (bounded) until they all exist
+        deadline = time.monotonic() + 60
+        kids = set()
+        while len(kids) < 4:
+            assert time.monotonic() < deadline, "launcher did not start its children"
+            assert p.poll() is None, p.communicate()
+            kids = children_of(p.pid)
+            time.sleep(0.1)   # polling /proc, not synchronising with the fleet
+        p.send_signal(signal.SIGINT)
+        p.wait(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130
+    assert not [k for k in kids if alive(k)], "children left behind"
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["run", "no-such-scenario", "--out", "x"], "no such file or built-in"),
+    (["run", "pillar", "--out", "x", "--bogus-flag"], "unrecognized arguments"),
+    (["run", "pillar", "--out", "x", "--planner", "magic"], "invalid choice"),
+])
+def test_bad_input_exits_2_with_one_clear_line(args, needle):
+    p = run(*args, timeout=60)
+    assert p.returncode == 2 and needle in p.stderr and "Traceback" not in p.stderr
+
+
+def test_bad_scenario_file_names_file_and_key(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[world]\nbounds = [0, 0, 5, 5]\n[[agents]]\nid = "a"\nstart = [1, 1]\n')
+    p = run("run", str(bad), "--out", str(tmp_path / "o"), timeout=60)
+    assert p.returncode == 2
+    assert "bad.toml: agents[0].goal: missing" in p.stderr and "Traceback" not in p.stderr
