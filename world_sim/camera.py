@@ -19,8 +19,9 @@ class CameraParams:
 
     64x32 pixels is the default because every world tick renders one frame per AGV (16-32 per
     control period on 2 cores) and every agent ray-traces every pixel into its map: at 87 deg
-    that is 1.4 deg per column, ~6 cm between neighbouring rays at r_s = 2.5 m, finer than the
-    10 cm map voxels, so a higher resolution would cost time without adding map cells.
+    that is 1.4 deg per column, ~6 cm between neighbouring rays at r_s = 2.5 m, about the 5 cm
+    map voxel, so more pixels mostly re-trace the same voxels (bench: 80x40 costs the agent
+    ~30 % more per frame, 48x24 ~35 % less with visible holes at range).
     """
 
     width: int = 64                  # pixels

@@ -27,7 +27,7 @@ UNKNOWN_POLICIES = ("free", "occupied")
 class MapParams:
     """Scenario `[mapping]` keys. Probabilities default to OctoMap's."""
 
-    resolution: float = 0.1            # voxel edge of the 3D map [m]
+    resolution: float = 0.05           # voxel edge of the 3D map [m]
     field_resolution: float = 0.05     # cell of the 2D grid and its distance field [m]
     band_min: float = 0.1              # eq 15 height band: voxel centres in [band_min,
     band_max: float = 0.5              #   band_max] are projected [m]; the floor is left out

@@ -136,7 +136,7 @@ def test_memory_grows_with_observed_volume_not_world_area():
         mapper = CameraMapper(MapParams(field_resolution=0.5), bounds)
         mapper.update(depth, cam.intrinsics, (0.0, 0.0, 0.0))
         counts.append(mapper.map.n_blocks)
-    assert counts[0] == counts[1] <= 16
+    assert counts[0] == counts[1] <= 40          # ~0.8 m blocks around a 2.5 m view
 
 
 # ---- eq 15 -----------------------------------------------------------------------------------
