@@ -132,12 +132,11 @@ class FleetLogger:
         kind = e["kind"]
         if kind == "start":
             self._start(e.get("detail") or {})
-        if kind == "collision":
-            if e.get("xy"):
-                self.collisions.append(e["xy"])
-                self._log("world/collisions", rr.Points3D(
-                    _xyz(self.collisions, 0.1), radii=0.12, colors=(230, 20, 20),
-                    labels=[f"{c}" for c in range(1, len(self.collisions) + 1)]))
+        if kind == "collision" and e.get("xy"):
+            self.collisions.append(e["xy"])
+            self._log("world/collisions", rr.Points3D(
+                _xyz(self.collisions, 0.1), radii=0.12, colors=(230, 20, 20),
+                labels=[f"{c}" for c in range(1, len(self.collisions) + 1)]))
         level = {"collision": rr.TextLogLevel.ERROR, "run_end": rr.TextLogLevel.INFO}.get(
             kind, rr.TextLogLevel.WARN if "fault" in kind else rr.TextLogLevel.INFO)
         who = " ".join(str(e[k]) for k in ("a", "b") if e.get(k))
