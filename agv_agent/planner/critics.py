@@ -100,13 +100,13 @@ class HeadingCritic(Critic):
 class ObstacleCritic(Critic):
     """dist(v, w) and the obstacle constraints.
 
-    dist (eq 13): the free path length along the sample's arc (curvature w / v, Fox et al.'s
-    "distance to the closest obstacle on the trajectory") before the footprint + margin touches
-    an obstacle, and the constant D when no obstacle lies on the arc within D. The arc is traced
-    geometrically for D metres, independent of the speed, so that slow samples near an obstacle
-    still tell "towards it" from "past it". A turn in place (v = 0) is judged by the straight
-    way out along its final heading, so a stopped AGV facing an obstacle turns away from it
-    instead of waiting (classic DWA's local minimum). `dist_mode = "clearance"` uses instead the smallest
+    dist (eq 13): the free path length along the sample's way (Fox et al.'s "distance to the
+    closest obstacle on the trajectory") before the footprint + margin touches an obstacle, and
+    the constant D when nothing lies on it within D metres. The way is the timed rollout
+    followed by a straight line along its end heading, traced to D metres whatever the speed:
+    slow samples near an obstacle still tell "towards it" from "past it", and a turn in place is
+    judged by the way out along its final heading, so a stopped AGV facing an obstacle turns
+    away from it instead of waiting (classic DWA's local minimum). `dist_mode = "clearance"` uses instead the smallest
     clearance of the timed rollout, capped at D.
 
     Constraints: `collision` (the timed rollout touches an obstacle within the horizon) and
@@ -117,8 +117,12 @@ class ObstacleCritic(Critic):
     name = "dist"
 
     def __init__(self, scale: float, robot: RobotParams, cap: float, margin: float,
-                 recovery_steps: int, mode: str = "arc", arc_step: float = 0.1):
+                 recovery_steps: int, mode: str = "arc", arc_step: float = 0.1,
+                 extra_discs=None):
         super().__init__(scale)
+        # extra_discs(ctx) -> (N, 3) [x, y, radius]: more obstacles on the arcs (the improved
+        # planner passes the AGVs its camera would see within r_s); None for the classic DWA
+        self.extra_discs = extra_discs
         self.robot = robot
         self.cap = cap
         self.margin = margin
@@ -139,22 +143,30 @@ class ObstacleCritic(Critic):
         if self.mode == "clearance":
             self.dist = np.clip(self.clear, 0.0, self.cap)
             return
-        moving = np.abs(cand.v) > 1e-6
-        kappa = np.where(moving, cand.w / np.where(moving, cand.v, 1.0), 0.0)[:, None]
-        # a turn in place goes nowhere: judge it by the straight way out after the rotation
-        th = np.where(moving, th0, th0 + cand.w * cand.dt * cand.traj.shape[1])[:, None]
-        s = self.arc_s[None, :]
-        small = np.abs(kappa) < 1e-6
-        # exact circular arc; its straight-line limit where the curvature vanishes
-        safe_k = np.where(small, 1.0, kappa)
-        fx = np.where(small, s * np.cos(th), (np.sin(th + kappa * s) - np.sin(th)) / safe_k)
-        fy = np.where(small, s * np.sin(th), (np.cos(th) - np.cos(th + kappa * s)) / safe_k)
+        # the way the sample leads: its timed rollout, then straight on along the end heading
+        end = cand.traj[:, -1, :]
+        run = np.abs(cand.v) * cand.dt * cand.traj.shape[1]             # rollout length (S,)
         sign = np.where(cand.v < 0.0, -1.0, 1.0)[:, None]
-        c = field_lookup(ctx.field, x0 + sign * fx, y0 + sign * fy) - inflate
-        hit = c < self.limit
+        ext = self.arc_s[None, :]
+        ex = end[:, 0:1] + sign * ext * np.cos(end[:, 2:3])
+        ey = end[:, 1:2] + sign * ext * np.sin(end[:, 2:3])
+        s_traj = np.abs(cand.v)[:, None] * cand.dt * np.arange(1, cand.traj.shape[1] + 1)
+        s_all = np.concatenate([s_traj, run[:, None] + ext], axis=1)
+        c = np.concatenate([self.per_step, field_lookup(ctx.field, ex, ey) - inflate], axis=1)
+        limit = self.limit
+        discs = None if self.extra_discs is None else self.extra_discs(ctx)
+        if discs is not None and len(discs):
+            px = np.concatenate([cand.traj[:, :, 0], ex], axis=1)
+            py = np.concatenate([cand.traj[:, :, 1], ey], axis=1)
+            for dx, dy, dr in discs:
+                c = np.minimum(c, np.hypot(px - dx, py - dy) - (dr + inflate))
+            now = float(np.min(np.hypot(discs[:, 0] - x0, discs[:, 1] - y0)
+                               - (discs[:, 2] + inflate)))
+            limit = min(limit, max(now - 0.01, -self.margin))
+        hit = (c < limit) & (s_all <= self.cap)
         first = np.where(hit.any(axis=1), hit.argmax(axis=1), -1)
-        self.dist = np.where(first >= 0, self.arc_s[np.maximum(first, 0)] - self.arc_s[0],
-                             self.cap)
+        s_hit = np.take_along_axis(s_all, np.maximum(first, 0)[:, None], axis=1)[:, 0]
+        self.dist = np.where(first >= 0, np.minimum(s_hit, self.cap), self.cap)
 
     def score(self, ctx, cand):
         return self.dist

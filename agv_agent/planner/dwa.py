@@ -164,7 +164,7 @@ class ImprovedPlanner(DwaPlanner):
     kind = "improved"
 
     def __init__(self, params: PlannerParams, robot: RobotParams):
-        critics = classic_critics(params, robot) + [
+        critics = classic_critics(params, robot, sensed_agv_discs) + [
             HideCritic(params.hide_weight, params.hide_time, params.hide_constant,
                        params.hide_predict_neighbours),
             ReachRegionCritic(robot, params.reach_time, params.agv_margin, params.stale_after_s),
@@ -182,11 +182,19 @@ class ImprovedPlanner(DwaPlanner):
         return self.drive(ctx, goal, decision.v_cap, decision.mode)
 
 
-def classic_critics(params: PlannerParams, robot: RobotParams) -> list[Critic]:
+def classic_critics(params: PlannerParams, robot: RobotParams, extra_discs=None) -> list[Critic]:
     return [HeadingCritic(params.heading_weight, robot),
             ObstacleCritic(params.dist_weight, robot, params.dist_cap, params.safety_margin,
-                           params.recovery_horizon_steps, params.dist_mode),
+                           params.recovery_horizon_steps, params.dist_mode,
+                           extra_discs=extra_discs),
             VelocityCritic(params.velocity_weight)]
+
+
+def sensed_agv_discs(ctx: T.PlanContext) -> np.ndarray:
+    """Neighbours within r_s as discs (x, y, radius): what the camera shows of them."""
+    rows = [(nb.pose[0], nb.pose[1], nb.radius) for nb in ctx.neighbours
+            if math.hypot(nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1]) <= ctx.sense_range]
+    return np.asarray(rows, dtype=float).reshape(-1, 3)
 
 
 def goal_distance(ctx: T.PlanContext) -> float:

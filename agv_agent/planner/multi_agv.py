@@ -137,6 +137,9 @@ class ReachRegionCritic(Critic):
 
     Each own pose at time tau_k is compared with the region at tau_k + age (the information is
     already `age` old), so the region grows with staleness and an AGV may still pass behind.
+    When no sample keeps clear of a neighbour (already too close, e.g. both pushed together),
+    only the samples with the least penetration (the best worst-case separation, within 2 cm)
+    stay legal, so the constraint steers apart instead of freezing the AGV.
     While recovering the region shrinks to the neighbour's current footprint.
     """
 
@@ -149,6 +152,7 @@ class ReachRegionCritic(Critic):
         self.reach_time = reach_time
         self.margin = margin
         self.stale_after_s = stale_after_s
+        self.least_bad_tol = 0.02      # [m]
         self.mask = None
 
     def prepare(self, ctx, cand: Candidates):
@@ -171,8 +175,15 @@ class ReachRegionCritic(Critic):
             rows = near.any(axis=1)
             if not rows.any():
                 continue
-            d = region.distance(px[rows], py[rows], tau + nb.age_s)
-            bad[np.flatnonzero(rows)] |= (d < need).any(axis=1)
+            depth = np.full(cand.v.shape, -np.inf)
+            depth[rows] = (need - region.distance(px[rows], py[rows], tau + nb.age_s)).max(axis=1)
+            worst_case_best = float(depth.min())
+            if worst_case_best > 0.0:
+                # nobody stays clear (we are already too close): keep the least-bad samples,
+                # those that maximise the worst-case separation, rather than none
+                bad |= depth > worst_case_best + self.least_bad_tol
+            else:
+                bad |= depth > 0.0
         self.mask = bad
 
     def illegal(self, ctx, cand):
