@@ -51,6 +51,7 @@ class OccupancyMap3D:
         self.l_min = np.float32(logodds(clamp_min))
         self.l_max = np.float32(logodds(clamp_max))
         self.l_occ = np.float32(logodds(occupancy_threshold))
+        self._delta = np.array([0.0, self.l_miss, self.l_hit], np.float32)  # by scratch mark
         big = np.int64(1) << 40
         self.key_min = np.full(3, -big) if key_min is None else np.asarray(key_min, np.int64)
         self.key_max = np.full(3, big) if key_max is None else np.asarray(key_max, np.int64)
@@ -114,16 +115,18 @@ class OccupancyMap3D:
         the segment crosses, the voxel it enters there. Order does not matter for a set update.
         Unlike computeRayKeys the end voxel is included (callers override it with a hit).
         """
-        return np.stack(self._ray_columns(start, end), axis=1)
+        parts = list(self._ray_parts(start, end))
+        return np.stack([np.concatenate([p[b] for p in parts]) for b in range(3)], axis=1)
 
-    def _ray_columns(self, start, end) -> list[np.ndarray]:
-        """ray_keys as three contiguous int64 columns (faster to index with than (n, 3))."""
+    def _ray_parts(self, start, end):
+        """ray_keys in up to four parts (start voxels, then the crossings of the x, y and z
+        planes), each three contiguous int64 columns: cheaper to consume than one (n, 3)."""
         s = np.asarray(start, float).reshape(-1, 3) / self.resolution   # in voxel units
         e = np.asarray(end, float).reshape(-1, 3) / self.resolution
         d = e - s
         k0 = np.floor(s).astype(np.int64)
         k1 = np.floor(e).astype(np.int64)
-        cols = [[k0[:, 0]], [k0[:, 1]], [k0[:, 2]]]
+        yield k0[:, 0], k0[:, 1], k0[:, 2]
         for a in range(3):
             step = k1[:, a] - k0[:, a]
             n = np.abs(step)
@@ -138,17 +141,18 @@ class OccupancyMap3D:
             plane = np.repeat(k0[:, a] + (step > 0) - sgn * offset, n) \
                 + np.repeat(sgn, n) * np.arange(total)
             going_down = np.repeat(step < 0, n)
+            cols = [None, None, None]
             with np.errstate(divide="ignore", invalid="ignore"):
                 for b in range(3):
                     if b == a:   # exact along the crossing axis: the voxel entered
-                        cols[b].append(plane - going_down)
+                        cols[b] = plane - going_down
                         continue
                     # the other coordinate on that plane: s_b + (plane - s_a) * d_b / d_a
                     slope = d[:, b] / d[:, a]
                     icpt = s[:, b] - s[:, a] * slope
-                    cols[b].append(np.floor(np.repeat(icpt, n) + plane * np.repeat(slope, n))
-                                   .astype(np.int64))
-        return [np.concatenate(c) for c in cols]
+                    cols[b] = np.floor(np.repeat(icpt, n) + plane * np.repeat(slope, n)) \
+                        .astype(np.int64)
+            yield cols[0], cols[1], cols[2]
 
     def insert_rays(self, origin, free_ends: np.ndarray, hits: np.ndarray) -> MapChange:
         """One scan (eq 14): clear origin -> free_ends[i] for every ray, then +hit at hits.
@@ -174,10 +178,10 @@ class OccupancyMap3D:
         dims = nb * self.edge
         mark = np.zeros(int(np.prod(dims)), np.uint8)
         if len(starts):
-            kx, ky, kz = self._ray_columns(starts, stops)
-            flat = ((kx - base[0]) * dims[1] + (ky - base[1])) * dims[2] + (kz - base[2])
-            # clipped segments stay inside the box; guard the rounding at corners anyway
-            mark[np.clip(flat, 0, len(mark) - 1)] = _FREE
+            for kx, ky, kz in self._ray_parts(starts, stops):
+                flat = ((kx - base[0]) * dims[1] + (ky - base[1])) * dims[2] + (kz - base[2])
+                # clipped segments stay inside the box; guard the rounding at corners anyway
+                mark[np.clip(flat, 0, len(mark) - 1)] = _FREE
         mark[self._flat(hit - base, dims)] = _HIT
         e = self.edge
         blocks = mark.reshape(nb[0], e, nb[1], e, nb[2], e).transpose(0, 2, 4, 1, 3, 5) \
@@ -191,19 +195,18 @@ class OccupancyMap3D:
         lo = self._lo[rows]
         known = self._known[rows]
         was_occ = known & (lo >= self.l_occ)
-        lo += np.where(m == _HIT, self.l_hit, np.where(m == _FREE, self.l_miss, np.float32(0)))
+        lo += self._delta[m]                                  # eq 14: L += L(n | z_h)
         np.clip(lo, self.l_min, self.l_max, out=lo)
         now_known = known | (m > 0)
         now_occ = now_known & (lo >= self.l_occ)
         self._lo[rows] = lo
         self._known[rows] = now_known
 
-        def keys_where(mask):
-            r, i = np.nonzero(mask)
-            return (bkeys[r] << self.bits) + self._offsets[i]
-
-        return MapChange(keys_where(now_occ & ~was_occ), keys_where(was_occ & ~now_occ),
-                         keys_where(now_known & ~known))
+        # one nonzero over the union of the changes, then split
+        r, i = np.nonzero((now_occ != was_occ) | (now_known != known))
+        keys = (bkeys[r] << self.bits) + self._offsets[i]
+        occ_now, occ_was, new = now_occ[r, i], was_occ[r, i], ~known[r, i]
+        return MapChange(keys[occ_now & ~occ_was], keys[occ_was & ~occ_now], keys[new])
 
     # ---- internals -----------------------------------------------------------------------
     def _clip_segments(self, origin, ends):
