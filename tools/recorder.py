@@ -35,6 +35,7 @@ MESSAGE_ENCODING = "msgpack"
 SCHEMA_ENCODING = "jsonschema"
 PROFILE = ""                     # no well-known MCAP profile fits msgpack + jsonschema
 LIBRARY = "agv-fleet"
+_STOP = object()                 # queue sentinel: the writer thread ends after it
 
 
 @dataclass(frozen=True)
@@ -154,6 +155,8 @@ class McapRecorder:
                     item = self._queue.get(timeout=timeout)
                 except queue.Empty:
                     item = None
+                if item is _STOP:
+                    break
                 if isinstance(item, threading.Event):     # sync(): flush now, then signal
                     if dirty:
                         self._out.flush()
@@ -178,26 +181,31 @@ class McapRecorder:
                     dirty = False
                 if not dirty:
                     next_flush = now + interval
-                if item is None and self._closed.is_set() and self._queue.empty():
-                    break
         except Exception as exc:  # noqa: BLE001 - keep the reason for close() to report
             self.error = f"{type(exc).__name__}: {exc}"
-            while True:   # anything still queued is lost: count it
-                try:
-                    item = self._queue.get_nowait()
-                except queue.Empty:
-                    break
-                if isinstance(item, threading.Event):
-                    item.set()
-                else:
-                    self.drops[item[0]] += 1
+        self._drain_as_drops()
+
+    def _drain_as_drops(self) -> None:
+        """Anything still queued will never be written: count it (and release sync waiters)."""
+        while True:
+            try:
+                item = self._queue.get_nowait()
+            except queue.Empty:
+                break
+            if isinstance(item, threading.Event):
+                item.set()
+            elif item is not _STOP:
+                self.drops[item[0]] += 1
 
     def sync(self, timeout: float | None = None) -> bool:
         """Block until everything queued so far is written and flushed to the OS."""
         done = threading.Event()
         if self._closed.is_set() or not self._thread.is_alive():
             return False
-        self._queue.put(done, timeout=timeout)
+        try:
+            self._queue.put(done, timeout=timeout)
+        except queue.Full:
+            return False
         return done.wait(timeout)
 
     def close(self) -> None:
@@ -205,7 +213,10 @@ class McapRecorder:
         if self._closed.is_set():
             return
         self._closed.set()
+        if self._thread.is_alive():
+            self._queue.put(_STOP)        # behind everything queued: all of it gets written
         self._thread.join()
+        self._drain_as_drops()      # samples that raced past the closed check
         try:
             self._out.finish()
         finally:
