@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from agv_agent.mapping.flatten import FlatGrid
@@ -43,6 +44,9 @@ class MapParams:
     unknown_policy: str = "free"       # "free" | "occupied" for never-observed ground cells
     neighbour_margin: float = 0.1      # returns within radius + this of a neighbour are dropped
     pixel_stride: int = 1              # use every n-th pixel row and column (speed knob)
+    field_max_distance: float = 3.0    # distances beyond read as this [m] (the planner caps
+                                       #   dist at D = 2 m); lets a frame rebuild only the
+                                       #   field near what changed. 0 = uncapped, full rebuild
     block_bits: int = 4                # 3D map blocks are 2^bits voxels per edge
 
     def __post_init__(self):
@@ -62,6 +66,8 @@ class MapParams:
             raise ValueError(f"mapping unknown_policy must be one of {UNKNOWN_POLICIES}")
         if self.neighbour_margin < 0 or self.pixel_stride < 1 or not 2 <= self.block_bits <= 6:
             raise ValueError("mapping neighbour_margin >= 0, pixel_stride >= 1, block_bits 2..6")
+        if self.field_max_distance < 0:
+            raise ValueError("mapping field_max_distance must be >= 0 (0 = uncapped)")
 
 
 def grid_shape(bounds, cell: float) -> tuple[int, int]:
@@ -98,6 +104,8 @@ class CameraMapper:
             raise ValueError(f"prior_occupied must have shape {shape}")
         self.prior = None if prior_occupied is None else np.asarray(prior_occupied, bool)
         self._field: DistanceField | None = None
+        self._dist: np.ndarray | None = None       # the field's arrays, updated by window
+        self._occ: np.ndarray | None = None
         self._rays_for: tuple | None = None
         self._rays: np.ndarray | None = None
         self.frames = 0            # frames inserted
@@ -135,19 +143,58 @@ class CameraMapper:
         self.frames += 1
         return True
 
-    def occupancy(self) -> np.ndarray:
-        """The 2D occupancy grid (rows = y) the distance field is built from."""
-        occ = self.flat.occupied(self.params.unknown_policy == "occupied")
-        return occ if self.prior is None else occ | self.prior
+    def occupancy(self, rows=slice(None), cols=slice(None)) -> np.ndarray:
+        """The 2D occupancy grid (rows = y) the distance field is built from (or a window)."""
+        occ = self.flat.occupied_count[rows, cols] > 0
+        if self.params.unknown_policy == "occupied":
+            occ |= self.flat.known_count[rows, cols] == 0
+        return occ if self.prior is None else occ | self.prior[rows, cols]
 
     def field(self) -> DistanceField:
-        """The obstacle distance field; rebuilt only after a frame changed the 2D grid."""
-        if self._field is None:
-            self._field = DistanceField.from_occupancy(self.occupancy(), self.origin2d,
-                                                       self.params.field_resolution)
+        """The obstacle distance field; rebuilt only after a frame changed the 2D grid, and
+        then (with field_max_distance > 0) only around the cells that changed."""
+        if self._field is not None:
+            return self._field
+        p = self.params
+        box = self.flat.take_dirty(p.unknown_policy == "occupied")
+        if self._dist is None or p.field_max_distance <= 0 or box is None:
+            f = DistanceField.from_occupancy(self.occupancy(), self.origin2d,
+                                             p.field_resolution)
+            if p.field_max_distance > 0:
+                np.minimum(f.dist, np.float32(p.field_max_distance), out=f.dist)
+            self._dist, self._occ = f.dist, f.occupied
+        else:
+            self._update_window(box)
+        self._field = DistanceField(self.origin2d, p.field_resolution, self._dist.copy(),
+                                    self._occ.copy())
         return self._field
 
     # ---- internals -----------------------------------------------------------------------
+    def _update_window(self, box) -> None:
+        """Recompute the capped field on the changed box grown by the cap.
+
+        A cell farther than the cap from every changed cell keeps its capped value; a cell
+        within it whose nearest obstacle is within the cap finds that obstacle inside the box
+        grown by twice the cap, so a distance transform of that window is exact there."""
+        p = self.params
+        h, w = self._dist.shape
+        m = int(np.ceil(p.field_max_distance / p.field_resolution)) + 1
+        r0, r1, c0, c1 = box
+        ir0, ir1, ic0, ic1 = max(r0 - m, 0), min(r1 + m, h - 1), max(c0 - m, 0), min(c1 + m, w - 1)
+        or0, or1, oc0, oc1 = max(ir0 - m, 0), min(ir1 + m, h - 1), max(ic0 - m, 0), \
+            min(ic1 + m, w - 1)
+        occ = self.occupancy(slice(or0, or1 + 1), slice(oc0, oc1 + 1))
+        # the world's border is solid (as DistanceField.from_occupancy pads it); a window edge
+        # inside the world is not: cv2 treats beyond the image as free
+        pad = ((int(or0 == 0), int(or1 == h - 1)), (int(oc0 == 0), int(oc1 == w - 1)))
+        free = np.pad(~occ, pad, constant_values=False).astype(np.uint8)
+        d = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        d = d[pad[0][0]:d.shape[0] - pad[0][1], pad[1][0]:d.shape[1] - pad[1][1]]
+        d = np.minimum(d * np.float32(p.field_resolution), np.float32(p.field_max_distance))
+        self._dist[ir0:ir1 + 1, ic0:ic1 + 1] = d[ir0 - or0:ir1 - or0 + 1, ic0 - oc0:ic1 - oc0 + 1]
+        self._occ[ir0:ir1 + 1, ic0:ic1 + 1] = occ[ir0 - or0:ir1 - or0 + 1,
+                                                  ic0 - oc0:ic1 - oc0 + 1]
+
     def _pixel_rays(self, intr: dict) -> np.ndarray:
         key = tuple(float(intr[k]) for k in ("fx", "fy", "cx", "cy", "width", "height"))
         if key != self._rays_for:

@@ -54,6 +54,10 @@ class FlatGrid:
         self.occupied_count = np.zeros(self.shape, np.int32)
         self.known_count = np.zeros(self.shape, np.int32)
         self.splat = max(1, int(round(self.voxel / self.cell)))
+        # bounding boxes [row0, row1, col0, col1] (inclusive) of the cells whose occupied /
+        # known counts changed since the consumer last called take_dirty(); None = none
+        self.dirty_occupied: list | None = None
+        self.dirty_known: list | None = None
 
     def cells_of(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(rows, cols) of the cells that band voxels `keys` project onto (inside the grid)."""
@@ -86,10 +90,29 @@ class FlatGrid:
                 if len(r):
                     np.add.at(grid, (r, c), step)
                     changed[which] = True
+                    box = [int(r.min()), int(r.max()), int(c.min()), int(c.max())]
+                    if which == 0:
+                        self.dirty_occupied = _union(self.dirty_occupied, box)
+                    else:
+                        self.dirty_known = _union(self.dirty_known, box)
         return changed[0], changed[1]
+
+    def take_dirty(self, include_known: bool) -> list | None:
+        """The changed-cell box since the last call (known changes too if asked); resets."""
+        box = self.dirty_occupied
+        if include_known:
+            box = _union(box, self.dirty_known) if self.dirty_known is not None else box
+        self.dirty_occupied = self.dirty_known = None
+        return box
 
     def occupied(self, unknown_is_occupied: bool = False) -> np.ndarray:
         occ = self.occupied_count > 0
         if unknown_is_occupied:
             occ |= self.known_count == 0
         return occ
+
+
+def _union(a, b):
+    if a is None:
+        return list(b)
+    return [min(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), max(a[3], b[3])]

@@ -8,6 +8,7 @@ import pytest
 from agv_agent.depth_codec import decode_depth, encode_depth
 from agv_agent.mapping.camera_mapper import CameraMapper, MapParams, grid_shape
 from agv_agent.mapping.flatten import FlatGrid, band_keys, oblique_project
+from agv_agent.mapping.grid import DistanceField
 from agv_agent.mapping.occupancy3d import MapChange, OccupancyMap3D, logodds
 from agv_agent.mapping.pinhole import backproject, camera_rotation
 from world_sim.camera import CameraParams, DepthCamera, intrinsics
@@ -261,3 +262,21 @@ def test_prior_map_is_merged_and_params_validate():
         MapParams(unknown_policy="maybe")
     with pytest.raises(ValueError):
         MapParams(band_min=0.6, band_max=0.5)
+
+
+def test_windowed_field_update_equals_a_full_rebuild():
+    cam = DepthCamera(CameraParams())
+    obstacles = [Cylinder((2.0, 0.0), 0.5, 1.0), Cylinder((0.5, 2.5), 0.3, 0.6)]
+    mapper = CameraMapper(MapParams(field_max_distance=1.0), BOUNDS)
+    rng = np.random.default_rng(4)
+    full = None
+    for k in range(12):
+        pose = (-1.0 + 0.15 * k, 0.1 * k, 0.25 * k)
+        others = np.array([[pose[0] + 1.0, pose[1] + 0.2 * (k % 3), 0.2, 0.4]])  # ghosts come
+        depth = cam.render(pose, obstacles, BOUNDS, others, rng)             # and go
+        mapper.update(depth, cam.intrinsics, pose)
+        f = mapper.field()
+        full = DistanceField.from_occupancy(mapper.occupancy(), f.origin, f.resolution)
+        assert np.array_equal(f.occupied, full.occupied)
+        assert np.allclose(f.dist, np.minimum(full.dist, 1.0), atol=1e-5)
+    assert full.occupied.sum() > 50 and (full.dist > 1.0).any()
