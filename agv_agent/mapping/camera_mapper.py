@@ -72,8 +72,8 @@ class MapParams:
 
 def grid_shape(bounds, cell: float) -> tuple[int, int]:
     """(rows, cols) of a grid covering the bounds, as world_sim.geometry.rasterize makes it."""
-    return (int(math.ceil((bounds.ymax - bounds.ymin) / cell)),
-            int(math.ceil((bounds.xmax - bounds.xmin) / cell)))
+    return (math.ceil((bounds.ymax - bounds.ymin) / cell),
+            math.ceil((bounds.xmax - bounds.xmin) / cell))
 
 
 class CameraMapper:

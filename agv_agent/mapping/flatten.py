@@ -53,7 +53,7 @@ class FlatGrid:
         self.sigma1_deg, self.sigma2_deg = float(sigma1_deg), float(sigma2_deg)
         self.occupied_count = np.zeros(self.shape, np.int32)
         self.known_count = np.zeros(self.shape, np.int32)
-        self.splat = max(1, int(round(self.voxel / self.cell)))
+        self.splat = max(1, round(self.voxel / self.cell))
         # bounding boxes [row0, row1, col0, col1] (inclusive) of the cells whose occupied /
         # known counts changed since the consumer last called take_dirty(); None = none
         self.dirty_occupied: list | None = None

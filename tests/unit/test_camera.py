@@ -12,8 +12,9 @@ BIG = Bounds(-50.0, -50.0, 50.0, 50.0)
 
 def ideal(**kw):
     """An odd-sized, noiseless camera: the centre pixel looks exactly along the optical axis."""
-    base = dict(width=11, height=9, hfov_deg=60.0, vfov_deg=40.0, range_max=20.0,
-                range_min=0.05, mount_height=0.3, pitch_deg=0.0, depth_noise=0.0, dropout=0.0)
+    base = {"width": 11, "height": 9, "hfov_deg": 60.0, "vfov_deg": 40.0, "range_max": 20.0,
+            "range_min": 0.05, "mount_height": 0.3, "pitch_deg": 0.0, "depth_noise": 0.0,
+            "dropout": 0.0}
     base.update(kw)
     return CameraParams(**base)
 

@@ -19,7 +19,7 @@ def leaf_voxels(tree, occupied_only):
         if occupied_only and not tree.isNodeOccupied(leaf):
             continue
         c, size = np.array(leaf.getCoordinate()), leaf.getSize()
-        n = int(round(size / RES))
+        n = round(size / RES)
         lo = np.floor((c - size / 2) / RES + 0.5).astype(int)
         for i in range(n):
             for j in range(n):

@@ -11,7 +11,7 @@ ROBOT = RobotParams()
 
 
 def ticks_for(metres):
-    return int(round(metres / ROBOT.metres_per_tick()))
+    return round(metres / ROBOT.metres_per_tick())
 
 
 def test_straight_line_and_turn_in_place_from_cumulative_ticks():
