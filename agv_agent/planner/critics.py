@@ -156,14 +156,17 @@ class ObstacleCritic(Critic):
         limit = self.limit
         discs = None if self.extra_discs is None else self.extra_discs(ctx)
         if discs is not None and len(discs):
-            px = np.concatenate([cand.traj[:, :, 0], ex], axis=1)
-            py = np.concatenate([cand.traj[:, :, 1], ey], axis=1)
-            for dx, dy, dr in discs:
-                c = np.minimum(c, np.hypot(px - dx, py - dy) - (dr + inflate))
             now = float(np.min(np.hypot(discs[:, 0] - x0, discs[:, 1] - y0)
                                - (discs[:, 2] + inflate)))
             limit = min(limit, max(now - 0.01, -self.margin))
-        hit = (c < limit) & (s_all <= self.cap)
+        hit = c < limit
+        if discs is not None and len(discs):
+            px = np.concatenate([cand.traj[:, :, 0], ex], axis=1)
+            py = np.concatenate([cand.traj[:, :, 1], ey], axis=1)
+            for dx, dy, dr in discs:
+                reach = dr + inflate + limit
+                hit |= (px - dx) ** 2 + (py - dy) ** 2 < reach * reach
+        hit &= s_all <= self.cap
         first = np.where(hit.any(axis=1), hit.argmax(axis=1), -1)
         s_hit = np.take_along_axis(s_all, np.maximum(first, 0)[:, None], axis=1)[:, 0]
         self.dist = np.where(first >= 0, np.minimum(s_hit, self.cap), self.cap)

@@ -77,7 +77,7 @@ class ReachRegion:
     def triangle_at(self, tau: float) -> np.ndarray:
         """The paper's triangle at time tau: apex plus two vertices on the sector's edges pushed
         out so the triangle contains the sector (valid while the span is below 120 deg)."""
-        c, h, r = (float(a) for a in self.shape_at([tau]))
+        c, h, r = (float(a[0]) for a in self.shape_at([tau]))
         far = r / max(math.cos(h), 0.5)
         return np.array([[self.x, self.y],
                          [self.x + far * math.cos(c - h), self.y + far * math.sin(c - h)],

@@ -118,10 +118,11 @@ class NavigationFunction:
         dist = np.hypot(pts[:, 0] - p0[0], pts[:, 1] - p0[1])
         cand = np.flatnonzero(dist <= self.lookahead)
         # farthest candidate in line of sight (clearance > radius all along the segment)
-        for k in cand[::-1]:
-            n = max(2, int(dist[k] / 0.1))
-            s = np.linspace(0.0, 1.0, n)[:, None]
-            seg = p0[None, :] + s * (pts[k] - p0)[None, :]
-            if np.all(field_lookup(self.field, seg[:, 0], seg[:, 1]) > self.radius):
-                return pts[k]
+        n = max(2, int(self.lookahead / 0.1) + 1)
+        s = np.linspace(0.0, 1.0, n)[None, :]
+        sx = p0[0] + s * (pts[cand, 0:1] - p0[0])
+        sy = p0[1] + s * (pts[cand, 1:2] - p0[1])
+        visible = np.all(field_lookup(self.field, sx, sy) > self.radius, axis=1)
+        if visible.any():
+            return pts[cand[np.flatnonzero(visible)[-1]]]
         return pts[min(1, len(pts) - 1)]

@@ -1,0 +1,281 @@
+"""Unit tests of the DWA planners: window, admissible set, sigma, hide, reach region, rules."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agv_agent.mapping.grid import DistanceField
+from agv_agent.planner import PlannerParams, make_planner
+from agv_agent.planner import types as T
+from agv_agent.planner.critics import Critic
+from agv_agent.planner.dwa import DwaCore
+from agv_agent.planner.multi_agv import HideCritic, ReachRegion, hide_value
+from agv_agent.planner.priority import PriorityRules, goes_first
+from agv_agent.planner.window import admissible, dynamic_window, sample_grid
+from agv_agent.robot import RobotParams, unicycle_step
+from world_sim.geometry import Bounds, Box, Cylinder, rasterize
+
+ROBOT = RobotParams()
+
+
+def field_of(obstacles, bounds=Bounds(-5, -5, 15, 15)):
+    occ, origin = rasterize(obstacles, bounds, 0.05)
+    return DistanceField.from_occupancy(occ, origin, 0.05)
+
+
+EMPTY = field_of([])
+
+
+def ctx_at(pose, v=0.0, w=0.0, goal=(8.0, 0.0), field=EMPTY, **kw):
+    return T.PlanContext(pose=np.asarray(pose, dtype=float), v=v, w=w,
+                         goal=np.asarray(goal, dtype=float), field=field, **kw)
+
+
+def neighbour(pose, v=0.0, w=0.0, prio=1, nid="b", goal=(0.0, 0.0), age=0.1, mode=T.DRIVING):
+    return T.NeighbourState(nid, tuple(pose), v, w, dynamic_window(v, w, ROBOT, 0.1),
+                            ROBOT.radius, prio, mode, goal, age)
+
+
+# ---------------------------------------------------------------- eq 9-11 and the grid
+def test_dynamic_window_is_eq10_clipped_by_eq9():
+    assert dynamic_window(0.5, 0.0, ROBOT, 0.1) == pytest.approx((0.4, 0.6, -0.3, 0.3))
+    v_lo, v_hi, w_lo, w_hi = dynamic_window(0.75, 1.4, ROBOT, 0.1)
+    assert (v_lo, v_hi) == pytest.approx((0.65, ROBOT.v_max))
+    assert (w_lo, w_hi) == pytest.approx((1.1, ROBOT.w_max))
+    assert dynamic_window(0.0, 0.0, ROBOT, 0.1)[0] == ROBOT.v_min
+
+
+def test_admissible_is_eq11():
+    v = np.array([0.40, 0.50, 0.0, 0.0])
+    w = np.array([0.0, 0.0, 1.0, 1.2])
+    d = np.array([0.1, 0.1, 0.2, 0.2])         # sqrt(2*0.1*1)=0.447; sqrt(2*0.2*3)=1.095
+    assert admissible(v, w, d, ROBOT).tolist() == [True, False, True, False]
+
+
+def test_sample_grid_has_enough_samples_and_honours_the_cap():
+    p = PlannerParams()
+    vd = dynamic_window(0.5, 0.0, ROBOT, 0.1)
+    v, w = sample_grid(vd, p.v_samples, p.w_samples)
+    assert v.size >= 400 and v.min() == pytest.approx(0.4) and v.max() == pytest.approx(0.6)
+    v, _ = sample_grid(vd, p.v_samples, p.w_samples, v_cap=0.45)
+    assert v.max() == pytest.approx(0.45)
+    v, _ = sample_grid(vd, p.v_samples, p.w_samples, v_cap=0.0)   # cannot brake below v_lo
+    assert v.max() == pytest.approx(0.4)
+
+
+# ---------------------------------------------------------------- sigma normalisation
+class Prefer(Critic):
+    def __init__(self, name, scale, fn, illegal_fn=None):
+        super().__init__(scale)
+        self.name, self.fn, self.illegal_fn = name, fn, illegal_fn
+
+    def score(self, ctx, cand):
+        return self.fn(cand)
+
+    def illegal(self, ctx, cand):
+        return {} if self.illegal_fn is None else {self.name: self.illegal_fn(cand)}
+
+
+def test_sigma_normalisation_makes_scores_unit_free():
+    fast = lambda c: c.v + 0.1                        # noqa: E731
+    slow = lambda c: (1.0 - c.v) * 0.5                # noqa: E731
+    ctx = ctx_at([0, 0, 0], v=0.5, want_scores=True)
+    p = PlannerParams()
+    a, _ = DwaCore(p, ROBOT, [Prefer("fast", 0.5, fast), Prefer("slow", 0.5, slow)]).evaluate(ctx)
+    scaled = lambda c: slow(c) * 1000.0               # noqa: E731
+    b, _ = DwaCore(p, ROBOT, [Prefer("fast", 0.5, fast), Prefer("slow", 0.5, scaled)]).evaluate(ctx)
+    assert a.v == pytest.approx(b.v)                  # the unit of a critic does not matter
+    # hand-computed: total = 0.5 f/sum(f) + 0.5 s/sum(s), maximised over the samples
+    v = a.samples[:, 0]
+    total = 0.5 * (v + 0.1) / (v + 0.1).sum() + 0.5 * (1 - v) / (1 - v).sum()
+    assert a.v == pytest.approx(v[np.argmax(total)])
+
+
+def test_illegal_samples_are_counted_and_never_chosen():
+    ctx = ctx_at([0, 0, 0], v=0.5)
+    core = DwaCore(PlannerParams(), ROBOT, [
+        Prefer("fast", 1.0, lambda c: c.v, illegal_fn=lambda c: c.v > 0.55)])
+    plan, found = core.evaluate(ctx)
+    assert found and plan.v <= 0.55
+    assert plan.rejected["fast"] == int(np.count_nonzero(
+        sample_grid(plan.vd, 20, 21)[0] > 0.55))
+
+
+# ---------------------------------------------------------------- hide, eq 17
+def test_hide_matches_eq17_by_hand():
+    pose = np.array([0.0, 0.0, 0.3])
+    v, t = 0.5, 2.0
+    other = np.array([1.0, 3.0])
+    d_s = float(np.hypot(*other))
+    th_s = math.atan2(other[1], other[0])
+    eq17 = math.sqrt(d_s ** 2 + (v * t) ** 2 - 2 * d_s * v * t * math.cos(abs(pose[2] - th_s)))
+    assert hide_value(pose, np.array([v]), np.array([0.0]), t, [other])[0] == pytest.approx(eq17)
+    # per sample: turning towards the other AGV lowers hide, turning away raises it
+    h = hide_value(pose, np.array([v, v, v]), np.array([-0.5, 0.0, 0.5]), t, [other])
+    assert h[0] > h[1] > h[2]
+
+
+def test_hide_is_constant_H_without_agvs_in_comm_range():
+    crit = HideCritic(0.2, 2.0, 10.0, predict=False)
+    ctx = ctx_at([0, 0, 0], neighbours=[neighbour((9.0, 0.0, 0.0))], comm_range=6.0)
+    from agv_agent.planner.critics import Candidates
+    cand = Candidates(np.array([0.1, 0.5]), np.array([0.0, 0.3]), np.zeros((2, 3, 3)), 0.1)
+    assert crit.score(ctx, cand).tolist() == [10.0, 10.0]
+    ctx.neighbours = [neighbour((4.0, 0.0, 0.0))]
+    assert crit.score(ctx, cand)[0] == pytest.approx(4.0 - 0.2)
+
+
+# ---------------------------------------------------------------- reachable region
+def test_reach_region_contains_every_control_history_inside_vd():
+    rng = np.random.default_rng(1)
+    nb = neighbour((1.0, 2.0, 0.7), v=0.5, w=0.4)
+    region = ReachRegion.from_neighbour(nb, stale_after_s=10.0, v_max=ROBOT.v_max)
+    v_lo, v_hi, w_lo, w_hi = nb.vd
+    for _ in range(200):                             # piecewise-constant controls within V_d
+        x, y, th = nb.pose
+        tau = 0.0
+        for _ in range(10):
+            x, y, th = unicycle_step(x, y, th, rng.uniform(v_lo, v_hi), rng.uniform(w_lo, w_hi),
+                                     0.1)
+            tau += 0.1
+            assert region.distance(np.array([[x]]), np.array([[y]]), np.array([tau]))[0, 0] \
+                < 1e-9
+    tri = region.triangle_at(1.0)                    # the paper's triangle contains the sector
+    c, h, r = (float(a[0]) for a in region.shape_at([1.0]))
+    for a in np.linspace(c - h, c + h, 7):
+        p = np.array([1.0 + 0.999 * r * math.cos(a), 2.0 + 0.999 * r * math.sin(a)])
+        assert inside_triangle(p, tri)
+
+
+def inside_triangle(p, tri):
+    s = [np.cross(tri[(i + 1) % 3] - tri[i], p - tri[i]) for i in range(3)]
+    return all(x >= -1e-9 for x in s) or all(x <= 1e-9 for x in s)
+
+
+def test_samples_entering_the_region_are_discarded():
+    # the other AGV comes straight at us 1.6 m ahead: driving on fast is illegal
+    planner = make_planner("improved")
+    ctx = ctx_at([0, 0, 0], v=0.5, goal=(8, 0), agent_id="a", priority=5,
+                 neighbours=[neighbour((1.6, 0.0, math.pi), v=0.5, prio=1)], want_scores=True)
+    plan = planner.plan(ctx)
+    assert plan.rejected["agv_reach"] > 0 and plan.n_admissible > 0
+    region = ReachRegion.from_neighbour(ctx.neighbours[0], 0.5, ROBOT.v_max)
+    tau = 0.1 * np.arange(1, 11) + 0.1
+    d = region.distance(plan.trajectory[None, :10, 0], plan.trajectory[None, :10, 1], tau)
+    assert d.min() >= 2 * ROBOT.radius + PlannerParams().agv_margin - 1e-9
+
+
+def test_stale_information_grows_the_region():
+    pt_x, pt_y = np.array([[1.2]]), np.array([[0.8]])
+    tau = np.array([0.5])
+    d = []
+    for age in (0.0, 0.3, 0.6, 1.5):
+        nb = neighbour((0.0, 0.0, 0.0), v=0.5, age=age)
+        region = ReachRegion.from_neighbour(nb, stale_after_s=0.5, v_max=ROBOT.v_max)
+        d.append(float(region.distance(pt_x, pt_y, tau + age)[0, 0]))
+    assert d[0] > d[1] > d[2] > d[3] == 0.0
+    behind = ReachRegion.from_neighbour(neighbour((0, 0, 0), v=0.5, age=0.6), 0.5, ROBOT.v_max)
+    assert behind.disc                                # stale: direction no longer trusted
+
+
+# ---------------------------------------------------------------- priority rules
+def test_priority_order_is_total_and_deterministic():
+    assert goes_first(2, "agv9", 1, "agv1")
+    assert goes_first(1, "agv1", 1, "agv2") and not goes_first(1, "agv2", 1, "agv1")
+
+
+def test_crossing_lower_priority_yields_higher_drives():
+    a = dict(pose=(0.0, -2.0, math.pi / 2), v=0.6)   # goes north through (0, 0)
+    b = dict(pose=(-2.0, 0.0, 0.0), v=0.6)           # goes east through (0, 0)
+    low = make_planner("improved")
+    high = make_planner("improved")
+    ctx_low = ctx_at(a["pose"], v=0.6, goal=(0, 5), agent_id="low", priority=1,
+                     neighbours=[neighbour(b["pose"], v=0.6, prio=2, nid="high", goal=(5, 0))])
+    ctx_high = ctx_at(b["pose"], v=0.6, goal=(5, 0), agent_id="high", priority=2,
+                      neighbours=[neighbour(a["pose"], v=0.6, prio=1, nid="low", goal=(0, 5))])
+    p_low, p_high = low.plan(ctx_low), high.plan(ctx_high)
+    assert p_low.mode == T.YIELDING and p_high.mode == T.DRIVING
+    cap = low.rules.decide(ctx_low).v_cap     # stops short of the crossing: v^2/2a <= s - gap
+    assert cap < math.sqrt(2 * PlannerParams().yield_decel * 2.0)
+    assert high.rules.decide(ctx_high).v_cap == math.inf
+    # once the higher one is past the crossing, the lower one resumes
+    ctx_low.neighbours = [neighbour((1.5, 0.0, 0.0), v=0.6, prio=2, nid="high", goal=(5, 0))]
+    ctx_low.t = 1.0
+    assert low.plan(ctx_low).mode == T.DRIVING
+
+
+def corridor_field():
+    walls = [Box((4.0, -0.85), (6.0, 0.2)), Box((4.0, 0.85), (6.0, 0.2))]   # 1.5 m free
+    return field_of(walls)
+
+
+def test_head_on_in_single_lane_lower_retreats_higher_continues():
+    fld = corridor_field()
+    r = RobotParams(radius=0.45)
+    rules_low = PriorityRules(PlannerParams(), r)
+    low = ctx_at((3.0, 0.0, 0.0), v=0.5, goal=(9, 0), field=fld, agent_id="low", priority=1,
+                 neighbours=[neighbour((5.5, 0.0, math.pi), v=0.5, prio=2, nid="high")])
+    low.neighbours = [T.NeighbourState("high", (5.5, 0.0, math.pi), 0.5, 0.0,
+                                       dynamic_window(0.5, 0, r, 0.1), 0.45, 2, T.DRIVING,
+                                       (-1.0, 0.0), 0.1)]
+    dec = rules_low.decide(low)
+    assert dec.mode == T.RETREATING
+    assert dec.goal[0] < 1.0 - 0.45                   # out of the corridor (it starts at x=1)
+    rules_high = PriorityRules(PlannerParams(), r)
+    high = ctx_at((5.5, 0.0, math.pi), v=0.5, goal=(-1, 0), field=fld, agent_id="high",
+                  priority=2, neighbours=[T.NeighbourState(
+                      "low", (3.0, 0.0, 0.0), 0.5, 0.0, dynamic_window(0.5, 0, r, 0.1), 0.45, 1,
+                      T.DRIVING, (9.0, 0.0), 0.1)])
+    assert rules_high.decide(high).mode == T.DRIVING
+    # a wide corridor (small robots pass side by side) is no single-lane conflict
+    small = PriorityRules(PlannerParams(), ROBOT)
+    assert small.decide(ctx_at((3.0, 0.0, 0.0), v=0.5, goal=(9, 0), field=fld, agent_id="low",
+                               priority=1, neighbours=[neighbour(
+                                   (5.5, 0.0, math.pi), v=0.5, prio=2, nid="high")])).mode \
+        != T.RETREATING
+
+
+# ---------------------------------------------------------------- goal, brake
+def drive_alone(planner, pose, goal, field=EMPTY, seconds=30.0, dt=0.1):
+    x, y, th = pose
+    v = w = 0.0
+    path, turned, modes = 0.0, 0.0, []
+    for k in range(int(seconds / dt)):
+        p = planner.plan(ctx_at((x, y, th), v, w, goal, field, t=k * dt, dt=dt))
+        modes.append(p.mode)
+        v, w = p.v, p.w
+        nx, ny, nth = unicycle_step(x, y, th, v, w, dt)
+        path += math.hypot(nx - x, ny - y)
+        turned += abs(nth - th)
+        x, y, th = nx, ny, nth
+    return (x, y), path, turned, modes
+
+
+@pytest.mark.parametrize("kind", ["baseline", "improved"])
+def test_stops_at_the_goal_without_orbiting(kind):
+    goal = (3.0, 0.0)
+    end, path, turned, modes = drive_alone(make_planner(kind), (0.0, 0.0, math.pi / 2), goal)
+    assert math.hypot(end[0] - goal[0], end[1] - goal[1]) <= ROBOT.goal_tolerance
+    assert modes[-1] == T.ARRIVED and modes[-20:] == [T.ARRIVED] * 20   # stays stopped
+    assert path < 1.6 * 3.0                                              # no loop around it
+    assert turned < 1.5 * math.pi
+
+
+def test_no_admissible_sample_brakes_and_counts_it():
+    wall = field_of([Box((0.55, 0.0), (0.2, 6.0))])     # a wall 0.2 m ahead, driving at 0.8
+    planner = make_planner("baseline")
+    plan = planner.plan(ctx_at((0.0, 0.0, 0.0), v=0.8, goal=(5, 0), field=wall))
+    assert plan.n_admissible == 0 and plan.rejected["no_admissible"] == 1
+    assert plan.v == pytest.approx(0.7)                  # decelerates within eq 10
+
+
+def test_plan_reports_vd_and_scores_on_request():
+    planner = make_planner("improved")
+    plan = planner.plan(ctx_at((0, 0, 0), v=0.3, w=0.1, want_scores=True))
+    assert plan.vd == pytest.approx(dynamic_window(0.3, 0.1, ROBOT, 0.1))
+    assert set(plan.scores) == {"heading", "dist", "vel", "hide"}
+    assert plan.samples.shape == (plan.n_samples, 2) and plan.trajectory.shape == (30, 3)
+    with pytest.raises(ValueError):
+        make_planner("nope")
