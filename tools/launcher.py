@@ -70,6 +70,8 @@ class _Watch:
     arrived: set = field(default_factory=set)
     collisions: int = 0
     recorder: object = None
+    process_faults: list = field(default_factory=list)   # (fault_start | fault_end, detail)
+    world_killed: bool = False
 
 
 def _child_argv(*words: str) -> list[str]:
@@ -186,10 +188,15 @@ def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[in
                     watch.collisions += 1
                 elif kind == "run_end":
                     watch.ended_wall = time.monotonic()
+                elif kind in ("fault_start", "fault_end"):
+                    d = msg.get("detail") or {}
+                    if d.get("kind") in ("kill_agent", "kill_world"):
+                        watch.process_faults.append((kind, d))
                 watch.cond.notify_all()
 
     conf = zenoh_config("peer", connect=[fleet.endpoint], listen=["tcp/127.0.0.1:0"])
     code = EXIT_INTERNAL
+    t_start = time.monotonic()
     summary = None
     with zenoh.open(conf) as session:
         sub = session.declare_subscriber(keys.all, on_sample)
@@ -208,9 +215,11 @@ def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[in
     if code == EXIT_OK:
         with watch.cond:
             summary = watch.builder.summary()
-        summary["timing"]["wall_s"] = round(watch.ended_wall - watch.started_wall, 3)
-        summary["timing"]["rtf"] = round(summary["sim_time_s"] / max(
-            1e-9, watch.ended_wall - watch.started_wall), 2)
+            if watch.world_killed:
+                summary["end_reason"] = "world_killed"
+        wall = (watch.ended_wall or time.monotonic()) - (watch.started_wall or t_start)
+        summary["timing"]["wall_s"] = round(wall, 3)
+        summary["timing"]["rtf"] = round(summary["sim_time_s"] / max(1e-9, wall), 2)
         summary["exit_codes"] = exits
         (opts.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         from agv_tools.plot import plot_run
@@ -240,6 +249,17 @@ def _watch_run(fleet: Fleet, watch: _Watch, opts: RunOptions, stop: threading.Ev
         if stop.is_set():
             print("\ninterrupted: stopping the fleet", file=sys.stderr)
             return EXIT_INTERRUPTED
+        with watch.cond:
+            todo, watch.process_faults = watch.process_faults, []
+        for phase, d in todo:
+            _carry_out(fleet, watch, phase, d)
+        if watch.world_killed:
+            # the world is gone on purpose: agents brake and exit after their world timeout
+            if not [n for n in fleet.running() if n != "world"] or now - t0 > opts.end_timeout_s \
+                    + 60:
+                print("\nworld killed by a fault: run ended without the world", file=sys.stderr)
+                return EXIT_OK
+            continue
         dead = [name for name, p in fleet.procs.items() if p.poll() is not None]
         if "world" in dead:
             print(f"\nthe world process exited ({fleet.procs['world'].returncode}) before the "
@@ -258,6 +278,19 @@ def _watch_run(fleet: Fleet, watch: _Watch, opts: RunOptions, stop: threading.Ev
                 else f"starting {len(fleet.running())} processes..."
             print(("\r  " if tty else "  ") + phase, end="" if tty else "\n", file=sys.stderr,
                   flush=True)
+
+
+def _carry_out(fleet: Fleet, watch: _Watch, phase: str, d: dict) -> None:
+    """A process fault: the world announced it, the launcher (which owns processes) does it."""
+    if d["kind"] == "kill_world" and phase == "fault_start":
+        fleet.kill("world")
+        watch.world_killed = True
+    elif d["kind"] == "kill_agent":
+        for agent in d.get("agents", []):
+            if phase == "fault_start":
+                fleet.kill(agent)
+            elif d.get("restart") and agent in fleet.procs:
+                fleet.start_agent(agent)   # rejoins with a fresh map from where its AGV stands
 
 
 def print_table(summary: dict, out: Path, stream=sys.stdout) -> None:

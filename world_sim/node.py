@@ -254,8 +254,8 @@ class WorldNode:
                 for f in self.sim.faults.clear():
                     self._publish_event(Event("fault_end", self.sim.t, detail={"kind": f.kind}))
                 continue
-            if msg["kind"] in ("kill_agent", "kill_world"):
-                continue  # process faults are carried out by the launcher (it owns processes)
+            # kill_agent / kill_world are scheduled like link faults; their fault_start and
+            # fault_end events are carried out by the launcher, which owns the processes
             groups = msg.get("groups") or ()
             self.sim.inject(FaultSpec(
                 at=max(self.sim.t, msg.get("at", self.sim.t)),
@@ -263,7 +263,8 @@ class WorldNode:
                 agents=tuple(msg.get("agents") or ()),
                 probability=msg.get("probability", 1.0), delay_ms=msg.get("delay_ms", 0.0),
                 groups=tuple(tuple(g) for g in groups if isinstance(g, list)),
-                pairs=tuple(tuple(p) for p in (msg.get("pairs") or ()))))
+                pairs=tuple(tuple(p) for p in (msg.get("pairs") or ())),
+                restart=bool(msg.get("restart", False))))
 
     def _publish_tick_outputs(self, table) -> None:
         self.pub_truth.put(protocol.encode("truth", **self.sim.truth()))

@@ -70,6 +70,7 @@ class FaultSpec:
     delay_ms: float = 0.0
     groups: tuple[tuple[str, ...], ...] = ()
     pairs: tuple[tuple[str, str], ...] = ()
+    restart: bool = False          # kill_agent: start the agent again when the fault ends
 
 
 @dataclass(frozen=True)
@@ -224,7 +225,7 @@ def _agent(source, path, t, robot_base: dict, defaults: dict):
 
 def _fault(source, path, t, ids):
     _check_keys(source, path, t, {"at", "duration", "kind", "agents", "probability",
-                                  "delay_ms", "groups", "pairs"})
+                                  "delay_ms", "groups", "pairs", "restart"})
     kind = t.get("kind")
     if kind not in FAULT_KINDS or kind == "clear":
         raise _err(source, f"{path}.kind", f"{kind!r} is not one of "
@@ -246,13 +247,18 @@ def _fault(source, path, t, ids):
         raise _err(source, f"{path}.groups", "a partition needs at least two groups")
     if kind == "drop" and not pairs:
         raise _err(source, f"{path}.pairs", "a drop fault needs pairs = [[sender, receiver]]")
+    if kind == "kill_agent" and not agents:
+        raise _err(source, f"{path}.agents", "a kill_agent fault needs agents = [ids]")
+    restart = t.get("restart", False)
+    if not isinstance(restart, bool):
+        raise _err(source, f"{path}.restart", "expected true or false")
     return FaultSpec(
         at=_num(source, f"{path}.at", t.get("at", 0.0), 0.0),
         duration=_num(source, f"{path}.duration", t.get("duration", 1.0), 0.0),
         kind=kind, agents=agents,
         probability=_num(source, f"{path}.probability", t.get("probability", 1.0), 0.0, 1.0),
         delay_ms=_num(source, f"{path}.delay_ms", t.get("delay_ms", 0.0), 0.0, 1e6),
-        groups=groups, pairs=pairs)
+        groups=groups, pairs=pairs, restart=restart)
 
 
 def parse_scenario(data: dict, source: str = "<scenario>") -> Scenario:

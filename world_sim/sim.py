@@ -196,4 +196,6 @@ def fault_detail(f: FaultSpec) -> dict:
         d["groups"] = [list(g) for g in f.groups]
     if f.pairs:
         d["pairs"] = [list(p) for p in f.pairs]
+    if f.restart:
+        d["restart"] = True
     return d
