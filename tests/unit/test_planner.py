@@ -150,7 +150,7 @@ def test_reach_region_contains_every_control_history_inside_vd():
 
 
 def inside_triangle(p, tri):
-    s = [np.cross(tri[(i + 1) % 3] - tri[i], p - tri[i]) for i in range(3)]
+    s = [float(np.linalg.det(np.stack([tri[(i + 1) % 3] - tri[i], p - tri[i]]))) for i in range(3)]
     return all(x >= -1e-9 for x in s) or all(x <= 1e-9 for x in s)
 
 
