@@ -99,6 +99,8 @@ class Fleet:
 
     def start(self) -> None:
         o = self.opts
+        # issue 6: `agv-fleet inject --run DIR` reads where this fleet listens
+        (o.out / "endpoint").write_text(self.endpoint + "\n")
         common = ["--ns", o.ns]
         world = ["world", o.scenario_arg, *common, "--listen", self.endpoint,
                  "--require", "launcher"]
