@@ -1,0 +1,199 @@
+"""Batch evaluation: many fleet runs, in parallel within the machine's cores.
+
+  agv-fleet eval paper   [--seeds 0-4]          baseline vs improved on the paper's scenarios
+  agv-fleet eval tracker [--seeds 0-4]          DWA-direct vs DWA + MPC (improved planner)
+  agv-fleet eval random  --n 50 --agents 4-8    seeded random pillar fields, crossing goals
+  agv-fleet eval dropout [--n 10]               paper + random suites with 30 % loss, blackouts
+
+Each writes DIR/eval_<suite>.csv (one row a run) and DIR/eval_<suite>.json (rows + the table),
+and prints the table. Every run is a real `agv-fleet run` (world + one process per AGV).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import sys
+import threading
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+import tomli_w
+from tqdm import tqdm
+
+PAPER = ["paper-random", "paper-corridor", "paper-crossroad", "corridor-single-lane",
+         "crossroad-single-lane"]
+
+
+
+@dataclass(frozen=True)
+class Job:
+    scenario: str                 # built-in name or path of a TOML file
+    label: str                    # what the table groups by
+    seed: int
+    variant: str                  # planner / tracker setting under test
+    planner: str | None = None
+    tracker: str | None = None
+    map: str | None = None
+
+
+def _range(text: str) -> list[int]:
+    a, _, b = text.partition("-")
+    return list(range(int(a), int(b or a) + 1))
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("suite", choices=("paper", "tracker", "random", "dropout"))
+    parser.add_argument("--out", default="runs/eval", help="output folder (default runs/eval)")
+    parser.add_argument("--seeds", default="0-4", help="seed range for paper/tracker (0-4)")
+    parser.add_argument("--n", type=int, default=None,
+                        help="random/dropout: number of random scenarios (50 / 10)")
+    parser.add_argument("--agents", default="4-8", help="random: AGVs per scenario (4-8)")
+    parser.add_argument("--seed", type=int, default=0, help="random/dropout: suite seed")
+    parser.add_argument("--map", dest="map_kind", choices=("camera", "prior"), default=None,
+                        help="map for every run (default: the scenario's, camera)")
+    parser.add_argument("--jobs", type=int, default=None,
+                        help="runs at once (default: cores / 2, at least 1)")
+    parser.add_argument("--planners", default="baseline,improved",
+                        help="paper/random: planners to compare")
+
+
+def jobs_for(args, out: Path) -> list[Job]:
+    from world_sim.generate import random_pillars, with_dropouts
+
+    planners = args.planners.split(",")
+    jobs = []
+    if args.suite == "paper":
+        for sc in PAPER:
+            for seed in _range(args.seeds):
+                for p in planners:
+                    jobs.append(Job(sc, sc, seed, p, planner=p, map=args.map_kind))
+    elif args.suite == "tracker":
+        for sc in PAPER:
+            for seed in _range(args.seeds):
+                for tr in ("none", "mpc"):
+                    jobs.append(Job(sc, sc, seed, f"dwa+{tr}" if tr == "mpc" else "dwa-direct",
+                                    planner="improved", tracker=tr, map=args.map_kind))
+    else:
+        n = args.n if args.n is not None else (50 if args.suite == "random" else 10)
+        lo, hi = _range(args.agents)[0], _range(args.agents)[-1]
+        folder = out / f"scenarios_{args.suite}"
+        folder.mkdir(parents=True, exist_ok=True)
+        import numpy as np
+
+        rng = np.random.default_rng([args.seed, 3])
+        for i in range(n):
+            k = int(rng.integers(lo, hi + 1))
+            data = random_pillars(args.seed * 1000 + i, k)
+            if args.suite == "dropout":
+                data = with_dropouts(data, args.seed * 1000 + i)
+            path = folder / f"{data['name']}.toml"
+            path.write_text(tomli_w.dumps(data))
+            for p in (planners if args.suite == "random" else ["improved"]):
+                jobs.append(Job(str(path), f"random {k} AGVs", data["seed"], p, planner=p,
+                                map=args.map_kind))
+        if args.suite == "dropout":
+            for sc in PAPER:
+                from world_sim.scenario import builtin_path
+
+                import tomllib
+
+                data = with_dropouts(tomllib.loads(builtin_path(sc).read_text()), args.seed)
+                path = folder / f"{sc}+dropout.toml"
+                path.write_text(tomli_w.dumps(data))
+                jobs.append(Job(str(path), sc, data.get("seed", 0), "improved",
+                                planner="improved", map=args.map_kind))
+    return jobs
+
+
+def run_job(job: Job, out: Path, index: int) -> dict:
+    from agv_tools.launcher import RunOptions, run_fleet
+    from world_sim.scenario import load_scenario
+
+    sc = load_scenario(job.scenario).with_overrides(
+        seed=job.seed, planner=job.planner, tracker=job.tracker, mapping=job.map)
+    run_dir = out / "runs" / f"{index:04d}_{Path(job.scenario).stem}_{job.variant}_{job.seed}"
+    opts = RunOptions(scenario_arg=job.scenario, out=run_dir, ns=f"eval{os.getpid()}x{index}",
+                      seed=job.seed, planner=job.planner, tracker=job.tracker, map=job.map,
+                      progress=False, quiet=True, record=False)
+    code, s = run_fleet(sc, opts, threading.Event())
+    row = {"scenario": job.label, "file": Path(job.scenario).stem, "variant": job.variant,
+           "seed": job.seed, "exit": code, "dir": str(run_dir)}
+    if s is not None:
+        agents = s["agents"].values()
+        row.update(
+            success=s["success"], collisions=len(s["collisions"]),
+            min_separation_m=s["min_separation_m"], makespan_s=s["makespan_s"],
+            path_length_m=round(sum(a["path_length_m"] for a in agents), 3),
+            tracking_error_m=_mean(a["tracking_error_mean_m"] for a in agents),
+            control_effort=round(sum(a["control_effort"] or 0 for a in agents), 4),
+            end_reason=s["end_reason"])
+    return row
+
+
+def _mean(xs):
+    xs = [x for x in xs if x is not None]
+    return round(sum(xs) / len(xs), 5) if xs else None
+
+
+def table(rows: list[dict]) -> list[dict]:
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["scenario"], r["variant"]), []).append(r)
+    out = []
+    for (scenario, variant), rs in sorted(groups.items()):
+        ok = [r for r in rs if "success" in r]
+        seps = [r["min_separation_m"] for r in ok if r["min_separation_m"] is not None]
+        spans = [r["makespan_s"] for r in ok if r["makespan_s"] is not None]
+        out.append({
+            "scenario": scenario, "variant": variant, "runs": len(rs),
+            "success_rate": round(sum(r["success"] for r in ok) / max(1, len(rs)), 3),
+            "collisions": sum(r["collisions"] for r in ok),
+            "min_separation_m": round(min(seps), 3) if seps else None,
+            "makespan_s_mean": round(sum(spans) / len(spans), 2) if spans else None,
+            "path_length_m_mean": _mean(r["path_length_m"] for r in ok),
+            "tracking_error_m_mean": _mean(r["tracking_error_m"] for r in ok),
+            "control_effort_mean": _mean(r["control_effort"] for r in ok),
+            "failed_runs": len(rs) - len(ok),
+        })
+    return out
+
+
+def print_table(rows: list[dict], stream=sys.stdout) -> None:
+    cols = ["scenario", "variant", "runs", "success_rate", "collisions", "min_separation_m",
+            "makespan_s_mean", "path_length_m_mean", "tracking_error_m_mean",
+            "control_effort_mean"]
+    widths = [max(len(c), *(len(str(r[c])) for r in rows)) for c in cols]
+    print("  ".join(c.ljust(w) for c, w in zip(cols, widths)), file=stream)
+    for r in rows:
+        print("  ".join(str(r[c]).ljust(w) for c, w in zip(cols, widths)), file=stream)
+
+
+def main(args) -> int:
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = jobs_for(args, out)
+    n_jobs = args.jobs or max(1, (os.cpu_count() or 2) // 2)
+    rows = []
+    with ThreadPoolExecutor(max_workers=n_jobs) as pool:
+        futures = {pool.submit(run_job, j, out, i): j for i, j in enumerate(jobs)}
+        with tqdm(total=len(jobs), desc=f"eval {args.suite}", unit="run",
+                  file=sys.stderr) as bar:
+            for f in as_completed(futures):
+                rows.append(f.result())
+                bar.update(1)
+                bar.set_postfix(ok=sum(bool(r.get("success")) for r in rows))
+    rows.sort(key=lambda r: (r["scenario"], r["variant"], r["seed"]))
+    summary = table(rows)
+    keys = sorted({k for r in rows for k in r})
+    with open(out / f"eval_{args.suite}.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    (out / f"eval_{args.suite}.json").write_text(json.dumps({"suite": args.suite,
+                                                              "table": summary, "runs": rows},
+                                                             indent=2) + "\n")
+    print_table(summary)
+    print(f"files: {out / f'eval_{args.suite}.csv'}, {out / f'eval_{args.suite}.json'}")
+    return 0 if all(r["exit"] == 0 for r in rows) else 1
