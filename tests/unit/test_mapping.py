@@ -280,3 +280,14 @@ def test_windowed_field_update_equals_a_full_rebuild():
         assert np.array_equal(f.occupied, full.occupied)
         assert np.allclose(f.dist, np.minimum(full.dist, 1.0), atol=1e-5)
     assert full.occupied.sum() > 50 and (full.dist > 1.0).any()
+
+
+def test_unknown_policy_occupied_blocks_unseen_ground_only():
+    cam = DepthCamera(CameraParams(dropout=0.0))
+    mapper = CameraMapper(MapParams(unknown_policy="occupied"), BOUNDS)
+    drive(mapper, cam, [], [(0.0, 0.0, 0.0)] * 2)
+    f = mapper.field()
+    seen = f.occupied[mapper.flat.known_count > 0]
+    assert seen.size > 500 and not seen.any()          # the observed floor band is free
+    assert f.occupied[f.cell_of(-1.0, 0.0)]            # behind the camera: unknown, blocked
+    assert not f.occupied[f.cell_of(1.5, 0.0)]         # ahead: seen free
