@@ -120,7 +120,7 @@ class CameraMapper:
         p = self.params
         if check_intrinsics(intrinsics) is not None or not isinstance(depth, np.ndarray) \
                 or depth.shape != (int(intrinsics["height"]), int(intrinsics["width"])) \
-                or not np.all(np.isfinite(np.asarray(pose, float))):
+                or np.shape(pose) != (3,) or not np.all(np.isfinite(np.asarray(pose, float))):
             self.rejected += 1
             return False
         origin = camera_origin(intrinsics, pose)

@@ -247,7 +247,8 @@ def test_bad_frames_are_refused_and_counted():
     assert not mapper.update(good, {**cam.intrinsics, "fx": float("nan")}, (0.0, 0.0, 0.0))
     assert not mapper.update(good, {"fx": 1.0}, (0.0, 0.0, 0.0))
     assert not mapper.update(good, cam.intrinsics, (0.0, float("inf"), 0.0))
-    assert mapper.rejected == 4 and mapper.frames == 0
+    assert not mapper.update(good, cam.intrinsics, (0.0, 0.0))
+    assert mapper.rejected == 5 and mapper.frames == 0
 
 
 def test_prior_map_is_merged_and_params_validate():
