@@ -127,6 +127,11 @@ class McapRecorder:
         return sum(self.drops.values())
 
     @property
+    def pending(self) -> int:
+        """Samples queued, not yet written."""
+        return self._queue.qsize()
+
+    @property
     def written(self) -> int:
         return sum(self.counts.values())
 
