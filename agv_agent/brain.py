@@ -110,13 +110,13 @@ class AgentBrain:
             from agv_agent.depth_codec import decode_depth
 
             depth = decode_depth(sense["depth"])
-            if depth is None:
-                c.bad_frames += 1
-            else:
+            others = np.array([[n.pose[0], n.pose[1], n.radius] for n in neighbours])
+            if depth is not None and self.mapper.update(depth, sense.get("intrinsics") or {},
+                                                        pose, others.reshape(-1, 3)):
                 c.frames += 1
-                others = np.array([[n.pose[0], n.pose[1], n.radius] for n in neighbours])
-                self.mapper.update(depth, sense["intrinsics"], pose, others.reshape(-1, 3))
                 self.field = self.mapper.field()
+            else:   # undecodable, or not matching its intrinsics: dropped and counted
+                c.bad_frames += 1
         map_ms = (time.perf_counter() - t_map) * 1e3
 
         ctx = PlanContext(pose=pose, v=v_now, w=w_now, goal=self.goal, field=self.field,

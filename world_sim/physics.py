@@ -64,11 +64,13 @@ def step_body(b: Body, h: float, rng: np.random.Generator) -> None:
         b.v = _approach(b.v, tv, dv * h)
         b.w = _approach(b.w, tw, dw * h)
     v_l, v_r = r.wheel_speeds(b.v, b.w)
-    if r.motion_noise > 0 and (v_l or v_r):  # eq 1: wheel slip proportional to speed
-        v_l += rng.normal(0.0, r.motion_noise * abs(v_l))
-        v_r += rng.normal(0.0, r.motion_noise * abs(v_r))
+    # the encoders count the wheels' rotation; slip (eq 1's xi) moves the body differently
+    # from what they count, which is why odometry drifts and the fix matters
     b.wheel_l += v_l * h
     b.wheel_r += v_r * h
+    if r.motion_noise > 0 and (v_l or v_r):
+        v_l += rng.normal(0.0, r.motion_noise * abs(v_l))
+        v_r += rng.normal(0.0, r.motion_noise * abs(v_r))
     v, w = r.body_twist(v_l, v_r)
     # midpoint form of eq 8: exact for straight lines, second-order accurate on arcs
     th_mid = b.th + 0.5 * w * h
