@@ -41,7 +41,6 @@ def router_config(args):
 
 def main(args) -> int:
     import zenoh
-
     from agv_tools.launcher import install_stop_handlers
 
     stop = threading.Event()

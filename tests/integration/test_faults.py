@@ -12,10 +12,10 @@ import time
 from collections import defaultdict
 
 import pytest
-
-from agv_agent.link import LinkLayer, lost
 from agv_tools.recorder import McapLog
 from fleet import cli, run
+
+from agv_agent.link import LinkLayer, lost
 
 pytestmark = pytest.mark.integration
 
@@ -167,7 +167,7 @@ def test_each_fault_kind_changes_exactly_its_links(scheduled_run):
 
 
 def test_agents_receive_exactly_what_the_links_allow(scheduled_run):
-    links, senses, states, _, _, stats = scheduled_run
+    _, senses, states, _, _, stats = scheduled_run
     for i in IDS:          # no agent ever gave up waiting for a state its row listed
         assert stats[i].get("dropped_peer_wait_timeout", 0) == 0, stats[i]
     fresh = {rx: replay_delivery(rx, states, senses[rx], 0.1) for rx in IDS}

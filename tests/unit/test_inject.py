@@ -2,11 +2,11 @@
 import argparse
 
 import pytest
-
-from agv_agent import protocol
 from agv_tools import inject
 from agv_tools.cli import build_parser, main
 from agv_tools.inject import InjectError, fault_message, message_from_args, parse_pair
+
+from agv_agent import protocol
 
 
 def _args(*words):
