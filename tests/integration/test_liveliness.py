@@ -1,0 +1,139 @@
+"""Process faults and liveliness over real Zenoh (issue 6): `agv-fleet run` carries out the
+scheduled kill_agent / kill_world faults; the recorded MCAP shows what the world and the agents
+did about it."""
+import json
+import math
+from collections import defaultdict
+
+import pytest
+from agv_tools.recorder import McapLog
+from fleet import run
+
+pytestmark = pytest.mark.integration
+
+# agv2 stands on agv1's way and its process is killed at t = 1 s (for good): the world must
+# brake it and agv1 must get round it on what it last heard. agv3 drives beside them; its
+# process is killed at t = 2 s and started again at t = 4 s: it must rejoin and arrive.
+KILL = """
+name = "kill"
+duration_s = 90.0
+seed = 2
+[world]
+bounds = [-1.0, -2.0, 12.0, 5.0]
+[[agents]]
+id = "agv1"
+start = [0.0, 0.0, 0.0]
+goal = [10.0, 0.0]
+[[agents]]
+id = "agv2"
+start = [5.0, 0.0, 1.5708]
+goal = [5.0, 0.0]
+[[agents]]
+id = "agv3"
+start = [0.0, 3.0, 0.0]
+goal = [10.0, 3.0]
+[[faults]]
+kind = "kill_agent"
+at = 1.0
+duration = 1.0
+agents = ["agv2"]
+[[faults]]
+kind = "kill_agent"
+at = 2.0
+duration = 2.0
+agents = ["agv3"]
+restart = true
+"""
+
+KILL_WORLD = """
+name = "kill-world"
+duration_s = 60.0
+seed = 3
+[world]
+bounds = [-1.0, -2.0, 30.0, 5.0]
+[[agents]]
+id = "agv1"
+start = [0.0, 0.0, 0.0]
+goal = [28.0, 0.0]
+[[agents]]
+id = "agv2"
+start = [0.0, 3.0, 0.0]
+goal = [28.0, 3.0]
+[[faults]]
+kind = "kill_world"
+at = 2.0
+"""
+
+
+def _log(path):
+    events, truth, cmds, states = [], [], defaultdict(list), defaultdict(list)
+    for m, msg in McapLog(path).decoded():
+        if m.msg_type == "events":
+            events.append(msg)
+        elif m.msg_type == "truth":
+            truth.append(msg)
+        elif m.msg_type == "cmd":
+            cmds[m.key.split("/")[2]].append(msg)
+        elif m.msg_type == "state" and not msg.get("hello"):
+            states[msg["id"]].append(msg)
+    return events, truth, cmds, states
+
+
+def _run(tmp_path, text, *flags):
+    (tmp_path / "s.toml").write_text(text)
+    p = run("run", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out"), "--quiet",
+            "--map", "prior", *flags, timeout=240)
+    assert p.returncode == 0, p.stderr
+    return json.loads((tmp_path / "out" / "summary.json").read_text()), _log(
+        tmp_path / "out" / "fleet.mcap")
+
+
+def test_killed_agent_is_braked_avoided_and_a_restarted_one_rejoins(tmp_path):
+    summary, (events, truth, _, states) = _run(tmp_path, KILL, "--planner", "improved")
+    kinds = [(e["kind"], e.get("a")) for e in events]
+    assert ("agent_lost", "agv2") in kinds and ("agent_joined", "agv2") not in kinds
+    lost3 = next(e for e in events if e["kind"] == "agent_lost" and e.get("a") == "agv3")
+    joined3 = next(e for e in events if e["kind"] == "agent_joined" and e.get("a") == "agv3")
+    end3 = next(e for e in events if e["kind"] == "fault_end"
+                and e["detail"].get("agents") == ["agv3"])
+    assert lost3["tick"] < end3["tick"] <= joined3["tick"]       # restarted after the fault
+
+    # the world holds a lost AGV at rest: agv3 braked while its process was away
+    by_tick = {m["tick"]: m for m in truth}
+    brake_ticks = math.ceil(0.8 / 1.0 / 0.1) + 2                  # v_max / brake decel + slack
+    down = [by_tick[k] for k in range(lost3["tick"] + brake_ticks, joined3["tick"])
+            if k in by_tick]
+    assert down, "agv3 was not down long enough to check the brake"
+    assert all(m["status"]["agv3"] == "lost" and abs(m["agents"]["agv3"][3]) < 1e-6
+               for m in down)
+    after = [m for m in truth if m["tick"] > lost3["tick"] + brake_ticks]
+    assert all(m["status"]["agv2"] == "lost" and abs(m["agents"]["agv2"][3]) < 1e-6
+               for m in after)
+
+    # agv1 got round the dead agv2 (it stood on agv1's straight way) and everyone arrived
+    assert summary["success"] and not summary["collisions"], summary["collisions"]
+    gap = min(math.dist(m["agents"]["agv1"][:2], m["agents"]["agv2"][:2]) for m in truth)
+    assert gap > 0.4                                              # both radii 0.2
+    assert max(m["agents"]["agv1"][0] for m in truth) > 9.0
+
+    # the restarted agv3 is a fresh process: its own tick count resumes at the world's tick
+    rejoined = [s for s in states["agv3"] if s["tick"] >= joined3["tick"]]
+    assert rejoined and summary["agents"]["agv3"]["reached"]
+    assert summary["exit_codes"]["agv2"] != 0 and summary["exit_codes"]["agv3"] == 0
+
+
+def test_killing_the_world_brakes_the_agents_and_they_exit(tmp_path):
+    summary, (events, truth, cmds, states) = _run(tmp_path, KILL_WORLD, "--planner", "baseline")
+    assert summary["end_reason"] == "world_killed"
+    assert any(e["kind"] == "fault_start" and e["detail"]["kind"] == "kill_world"
+               for e in events)
+    assert not [e for e in events if e["kind"] == "run_end"]      # the world never ended it
+    last_truth = max(m["tick"] for m in truth)
+    for agent in ("agv1", "agv2"):
+        assert summary["exit_codes"][agent] == 1                  # left after --world-timeout
+        moving = [c for c in cmds[agent] if c["v"] > 0.1]
+        assert moving, "the agent never drove"
+        last = cmds[agent][-1]                                    # its very last command
+        assert (last["v"], last["w"]) == (0.0, 0.0)
+        assert last["tick"] >= last_truth - 1                     # answering its last sense
+        assert states[agent][-1]["tick"] <= last["tick"]          # no planning after that
