@@ -35,7 +35,7 @@ import rerun.blueprint as rrb
 from agv_agent import protocol
 from agv_agent.planner.multi_agv import ReachRegion
 from agv_agent.planner.types import NeighbourState
-from world_sim.geometry import Cylinder
+from world_sim.geometry import Box, Cylinder
 from world_sim.scenario import obstacles_from_tables
 
 APP_ID = "agv-fleet"
@@ -339,6 +339,146 @@ def convert(src: Path, dst: Path, ns: str = protocol.DEFAULT_NS,
             "min_separation_m": None if math.isinf(logger.min_sep) else round(logger.min_sep, 4)}
 
 
+def render_snapshot(src: Path, png: Path, at: float | None = None,
+                    params: ViewerParams | None = None) -> dict:
+    """The viewer's picture without the viewer: a matplotlib PNG of the same entities at sim
+    time `at` (default: the middle of the run) - map, trails, poses with headings, DWA and MPC
+    paths, V_d regions, radio links, collisions - beside the v, omega and separation plots."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from agv_tools.recorder import McapLog
+    from matplotlib.patches import Circle, Polygon
+
+    p = params or ViewerParams()
+    msgs = list(McapLog(src).decoded())
+    t_end = max((m.t for m, _ in msgs), default=0.0)
+    at = 0.5 * t_end if at is None else at
+    start: dict = {}
+    series: dict[str, dict[str, list]] = {}
+    trail: dict[str, list] = {}
+    now: dict[str, dict] = {}         # latest truth pose / state / plan at `at`, per agent
+    links, collisions = {}, []
+    for m, msg in msgs:
+        kind = m.msg_type
+        if kind == "events":
+            if msg["kind"] == "start":
+                start = msg.get("detail") or {}
+            elif msg["kind"] == "collision" and msg.get("xy") and msg["t"] <= at:
+                collisions.append(msg["xy"])
+            continue
+        if kind == "state" and not msg.get("hello"):
+            s = series.setdefault(msg["id"], {"t": [], "v": [], "w": []})
+            s["t"].append(msg["t"]), s["v"].append(msg["v"]), s["w"].append(msg["w"])
+        if m.t > at:
+            continue
+        if kind == "truth":
+            for a, pose in msg["agents"].items():
+                trail.setdefault(a, []).append(pose[:2])
+                now.setdefault(a, {})["pose"] = pose[:3]
+        elif kind in ("state", "plan") and not msg.get("hello"):
+            now.setdefault(msg["id"], {})[kind] = msg
+        elif kind == "links":
+            links = msg["hear"]
+    info = start.get("agents_info") or {}
+    fig = plt.figure(figsize=(13, 7), dpi=100)
+    grid = fig.add_gridspec(3, 2, width_ratios=[1.35, 1])
+    ax = fig.add_subplot(grid[:, 0])
+    if start.get("bounds"):
+        x0, y0, x1, y1 = start["bounds"]
+        ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], color="0.2", lw=1.5)
+    for o in obstacles_from_tables(start.get("obstacles", [])):
+        if isinstance(o, Cylinder):
+            ax.add_patch(Circle(o.center, o.radius, fc="0.6", ec="0.35"))
+        elif isinstance(o, Box):
+            ax.add_patch(Polygon(o.corners(), closed=True, fc="0.6", ec="0.35"))
+    colour = {a: np.array(_PALETTE[i % len(_PALETTE)]) / 255 for i, a in enumerate(sorted(
+        set(info) | set(now)))}
+    for rx, row in links.items():
+        for tx in row:
+            if tx in now and rx in now and "pose" in now[tx] and "pose" in now[rx]:
+                both = rx in (links.get(tx) or {})
+                (xa, ya), (xb, yb) = now[rx]["pose"][:2], now[tx]["pose"][:2]
+                ax.plot([xa, xb], [ya, yb], color="tab:green" if both else "tab:orange",
+                        lw=0.8, alpha=0.6, zorder=1)
+    for a, c in colour.items():
+        if a in trail:
+            xy = np.asarray(trail[a])
+            ax.plot(xy[:, 0], xy[:, 1], color=c, lw=1.2, alpha=0.7)
+        if a in info:
+            ax.plot(*info[a]["goal"], "*", color=c, ms=14, mec="black")
+        st = now.get(a, {})
+        if "state" in st:
+            reg = region_outline(st["state"], p.reach_time_s)
+            ax.add_patch(Polygon(reg, closed=True, fc=(*c, 0.15), ec=c, lw=0.8))
+        if "plan" in st:
+            traj = np.asarray(st["plan"]["traj"]).reshape(-1, 3)
+            ax.plot(traj[:, 0], traj[:, 1], color=c, lw=2.5)
+            if st["plan"].get("mpc"):
+                mpc = np.asarray(st["plan"]["mpc"]).reshape(-1, 3)
+                ax.plot(mpc[:, 0], mpc[:, 1], "--", color="black", lw=1.0)
+        if "pose" in st:
+            x, y, th = st["pose"]
+            r = float(info.get(a, {}).get("radius", 0.2))
+            ax.add_patch(Circle((x, y), r, fc=c, ec="black", zorder=3))
+            ax.arrow(x, y, 1.6 * r * math.cos(th), 1.6 * r * math.sin(th), width=0.02,
+                     color="black", zorder=4)
+            mode = st.get("state", {}).get("mode", "")
+            ax.annotate(f"{a} {mode}", (x, y), xytext=(6, 6), textcoords="offset points",
+                        fontsize=8)
+    for xy in collisions:
+        ax.plot(*xy, "X", color="red", ms=14, mec="black")
+    ax.plot([], [], color="0.3", lw=2.5, label="DWA trajectory")
+    ax.plot([], [], "--", color="black", lw=1.0, label="MPC prediction")
+    ax.plot([], [], color="tab:green", lw=0.8, label="radio link")
+    ax.add_patch(Polygon([[0, 0]], fc=(0.5, 0.5, 0.5, 0.15), ec="0.5", label="V_d region"))
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_aspect("equal")
+    ax.grid(True, alpha=0.3)
+    ax.set_title(f"{start.get('scenario', src.name)}  t = {at:.1f} s")
+    for row, (name, label) in enumerate((("v", "v [m/s]"), ("w", "ω [rad/s]"))):
+        axs = fig.add_subplot(grid[row, 1])
+        for a, s in sorted(series.items()):
+            axs.plot(s["t"], s[name], color=colour.get(a), lw=1, label=a)
+        axs.axvline(at, color="black", lw=0.8)
+        axs.set_ylabel(label)
+        axs.grid(True, alpha=0.3)
+    axs.legend(fontsize=7, ncol=4)
+    sep = fig.add_subplot(grid[2, 1])
+    gaps = _separation_series(msgs, info)
+    for k, (a, (ts, g)) in enumerate(sorted(gaps.items())):
+        # two AGVs nearest to each other share one curve: widths keep both visible
+        sep.plot(ts, g, color=colour.get(a), lw=3.0 - 0.8 * (k % 3))
+    sep.axhline(0.0, color="red", lw=0.8)
+    sep.axvline(at, color="black", lw=0.8)
+    sep.set_ylabel("gap to nearest AGV [m]")
+    sep.set_xlabel("sim time [s]")
+    sep.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(png)
+    plt.close(fig)
+    return {"snapshot": str(png), "at": round(at, 2)}
+
+
+def _separation_series(msgs, info) -> dict:
+    out: dict[str, tuple[list, list]] = {}
+    for m, msg in msgs:
+        if m.msg_type != "truth" or len(msg["agents"]) < 2:
+            continue
+        ids = sorted(msg["agents"])
+        xy = np.array([msg["agents"][i][:2] for i in ids])
+        rad = np.array([float(info.get(i, {}).get("radius", 0.2)) for i in ids])
+        gap = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1)) \
+            - rad[:, None] - rad[None, :]
+        np.fill_diagonal(gap, np.inf)
+        for i, g in zip(ids, gap.min(axis=1)):
+            ts, gs = out.setdefault(i, ([], []))
+            ts.append(msg["t"])
+            gs.append(float(g))
+    return out
+
+
 def add_arguments(p) -> None:
     p.add_argument("input", help="an .mcap log")
     p.add_argument("-o", "--output", help="the .rrd to write (default: IN with .rrd)")
@@ -347,6 +487,9 @@ def add_arguments(p) -> None:
     p.add_argument("--ns", default=protocol.DEFAULT_NS, help="key prefix of the log")
     p.add_argument("--reach-time", type=float, default=ViewerParams.reach_time_s,
                    help="horizon of the drawn V_d regions [s] (default 1)")
+    p.add_argument("--snapshot", metavar="PNG",
+                   help="also draw the same data at one instant as a PNG (matplotlib)")
+    p.add_argument("--at", type=float, help="sim time of --snapshot [s] (default: mid-run)")
 
 
 def main(args) -> int:
@@ -359,5 +502,8 @@ def main(args) -> int:
     dst = Path(args.output) if args.output else src.with_suffix(".rrd")
     result = convert(src, dst, args.ns, ViewerParams(reach_time_s=args.reach_time),
                      args.t_from, args.t_to)
+    if args.snapshot:
+        result.update(render_snapshot(src, Path(args.snapshot), args.at,
+                                      ViewerParams(reach_time_s=args.reach_time)))
     print(json.dumps({"output": str(dst), **result}))
     return 0

@@ -48,7 +48,7 @@ def counts_on_disk(path: Path, scratch: Path) -> Counter:
 @pytest.fixture(scope="module")
 def pillar_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("pillar")
-    summary = run_fleet("pillar", out, "--map", "prior")
+    summary = run_fleet("pillar", out, "--map", "prior", "--rerun", str(out / "live.rrd"))
     return out, summary
 
 
@@ -86,9 +86,13 @@ def test_view_and_export_of_the_log(pillar_run, tmp_path):
     p = run("view", str(out / "fleet.mcap"), "-o", str(tmp_path / "f.rrd"), timeout=120)
     assert p.returncode == 0, p.stderr
     rerun = Path(sys.executable).parent / "rerun"
-    v = subprocess.run([str(rerun), "rrd", "verify", str(tmp_path / "f.rrd")], check=False,
-                       capture_output=True, text=True, timeout=120)
-    assert v.returncode == 0, v.stdout + v.stderr
+    for rrd in (tmp_path / "f.rrd", out / "live.rrd"):      # view, and run --rerun (LiveView)
+        v = subprocess.run([str(rerun), "rrd", "verify", str(rrd)], check=False,
+                           capture_output=True, text=True, timeout=120)
+        assert v.returncode == 0, v.stdout + v.stderr
+        printed = subprocess.run([str(rerun), "rrd", "print", str(rrd)], check=False,
+                                 capture_output=True, text=True, timeout=120).stdout
+        assert " /world/agv1/body " in printed and " /world/agv1/dwa " in printed
     p = run("export", str(out / "fleet.mcap"), "-o", str(tmp_path / "fox.mcap"), timeout=120)
     assert p.returncode == 0, p.stderr
     assert McapLog(tmp_path / "fox.mcap").counts() == McapLog(out / "fleet.mcap").counts()

@@ -195,3 +195,12 @@ def test_view_writes_an_rrd_that_rerun_verifies(fleet_log, tmp_path):
                  "/world/collisions", "/world/obstacles/cylinders", "/world/obstacles/boxes",
                  "/plots/v/agv1", "/plots/w/agv2", "/plots/separation/agv1", "/events"):
         assert f" {path} " in printed, path
+
+
+def test_snapshot_png_draws_the_same_log(fleet_log, tmp_path):
+    from agv_tools.viewer import render_snapshot
+
+    out = tmp_path / "snap.png"
+    result = render_snapshot(fleet_log, out, at=2.0)
+    assert result["at"] == 2.0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
