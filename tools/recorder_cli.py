@@ -2,6 +2,7 @@
 
   agv-fleet record OUT.mcap --connect tcp/127.0.0.1:7447     until Ctrl-C / SIGTERM
   agv-fleet record OUT.mcap --until-end --connect ...          stop after the run_end event
+  agv-fleet record OUT.mcap --rerun spawn --listen ...          and watch it live in rerun
   agv-fleet record --recover IN.mcap OUT.mcap                   repair a truncated file
 
 The recorder declares the liveliness token `alive/NAME` (default `recorder`) once it is
@@ -39,6 +40,9 @@ def add_arguments(p) -> None:
                    help="liveliness name announced as alive/NAME (default: recorder)")
     p.add_argument("--flush-interval", type=float, default=RecorderParams.flush_interval_s,
                    help="seconds between chunk flushes: the most a SIGKILL loses (default 1)")
+    p.add_argument("--rerun", metavar="DEST",
+                   help="also stream what is recorded to rerun: a .rrd path, 'spawn' or "
+                        "'connect' (a live viewer of any fleet, or of a replay)")
     p.add_argument("--quiet", action="store_true", help="no JSON line at the end")
     add_zenoh_arguments(p)
 
@@ -65,14 +69,27 @@ def main(args) -> int:
     rec = McapRecorder(Path(args.out), ns=args.ns,
                        params=RecorderParams(flush_interval_s=args.flush_interval))
 
+    live = None
+    if args.rerun:
+        from agv_tools.viewer import LiveView
+
+        live = LiveView(args.rerun, ns=args.ns)
+
     def on_sample(sample) -> None:
         key = str(sample.key_expr)
         payload = sample.payload.to_bytes()
         rec.on_sample(key, payload)
-        if args.until_end and not ended_at and keys.message_type(key) == "events":
-            msg = protocol.decode("events", payload)
-            if msg is not None and msg["kind"] == "run_end":
-                ended_at.append(time.monotonic())
+        msg_type = keys.message_type(key)
+        if msg_type is None or msg_type == "config" or not (live or args.until_end):
+            return
+        msg = protocol.decode(msg_type, payload)
+        if msg is None:
+            return
+        if live is not None:
+            live.feed(key, msg_type, msg)
+        if args.until_end and not ended_at and msg_type == "events" \
+                and msg["kind"] == "run_end":
+            ended_at.append(time.monotonic())
 
     t0 = time.monotonic()
     try:
@@ -89,6 +106,8 @@ def main(args) -> int:
             sub.undeclare()
     finally:
         rec.close()
+        if live is not None:
+            live.close()
     if not args.quiet:
         print(json.dumps({**rec.stats(), "counts": dict(sorted(rec.counts.items())),
                           "drops": dict(rec.drops)}))

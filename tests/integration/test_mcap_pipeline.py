@@ -105,7 +105,8 @@ def test_replaying_a_log_into_a_recorder_gives_the_same_messages(pillar_run, tmp
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     copy = tmp_path / "replay.mcap"
-    rec_argv = cli("record", str(copy), "--listen", endpoint, "--flush-interval", "0.2")
+    rec_argv = cli("record", str(copy), "--listen", endpoint, "--flush-interval", "0.2",
+                   "--rerun", str(tmp_path / "replay.rrd"))       # + a live rerun view of it
     with processes(rec_argv, logdir=tmp_path / "logs") as (recorder,):
         rp = subprocess.run(cli("replay", str(out / "fleet.mcap"), "--speed", "0",
                                 "--require", "recorder", "--connect", endpoint),
@@ -116,6 +117,10 @@ def test_replaying_a_log_into_a_recorder_gives_the_same_messages(pillar_run, tmp
                    "the recorder to hold every replayed message", [recorder])
         recorder.send_signal(signal.SIGINT)
         assert recorder.wait(timeout=30) == 0
+    rerun = Path(sys.executable).parent / "rerun"
+    v = subprocess.run([str(rerun), "rrd", "verify", str(tmp_path / "replay.rrd")],
+                       check=False, capture_output=True, text=True, timeout=120)
+    assert v.returncode == 0, v.stdout + v.stderr
     got = list(McapLog(copy).messages())
     assert Counter(m.key for m in got) == want
     for key in want:   # same payloads, same order, per key
