@@ -115,6 +115,8 @@ class Lan:
             _sh(*ex, "ip", "addr", "add", f"{self.addr(i)}/24", "dev", "eth0")
             _sh(*ex, "ip", "link", "set", "eth0", "up")
             _sh(*ex, "ip", "link", "set", "lo", "up")
+            # multicast scouting (224.0.0.224) goes out of the LAN interface
+            _sh(*ex, "ip", "route", "add", "224.0.0.0/4", "dev", "eth0")
 
     def down(self) -> None:
         for ns in reversed(self.made):       # deleting a namespace deletes its veth ends
@@ -251,6 +253,28 @@ def test_router_and_clients_on_three_hosts(lan, tmp_path):
         codes = _wait_all(run_procs, 150, tmp_path)
         router.terminate()                      # SIGTERM: the router stops cleanly
         assert router.wait(timeout=20) == 0
+    finally:
+        _stop_all(procs)
+    _check_run(tmp_path / "lan.mcap", codes, tmp_path)
+
+
+def test_multicast_scouting_peers_find_each_other(lan, tmp_path):
+    """No endpoint anywhere: every process uses deploy/zenoh-lan-peer.json5 and finds the
+    others by multicast scouting across the bridge."""
+    (tmp_path / "lan.toml").write_text(SCENARIO)
+    lan_peer = ["--zenoh-config", str(DEPLOY / "zenoh-lan-peer.json5")]
+    procs = {}
+    try:
+        procs["world"] = _start(lan.on(0, *_cli(
+            "world", str(tmp_path / "lan.toml"), "--map", "prior", "--planner", "improved",
+            "--require", "recorder", *lan_peer)), tmp_path / "world.log")
+        procs["recorder"] = _start(lan.on(0, *_cli(
+            "record", str(tmp_path / "lan.mcap"), "--until-end", "--quiet", *lan_peer)),
+            tmp_path / "recorder.log")
+        for i, agent in ((1, "agv1"), (2, "agv2")):
+            procs[agent] = _start(lan.on(i, *_cli("agent", "--id", agent, *lan_peer)),
+                                  tmp_path / f"{agent}.log")
+        codes = _wait_all(procs, 150, tmp_path)
     finally:
         _stop_all(procs)
     _check_run(tmp_path / "lan.mcap", codes, tmp_path)
