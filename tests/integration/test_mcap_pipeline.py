@@ -48,7 +48,8 @@ def counts_on_disk(path: Path, scratch: Path) -> Counter:
 @pytest.fixture(scope="module")
 def pillar_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("pillar")
-    summary = run_fleet("pillar", out, "--map", "prior", "--rerun", str(out / "live.rrd"))
+    # camera map: every sense frame carries its depth PNG, the heaviest traffic there is
+    summary = run_fleet("pillar", out, "--map", "camera", "--rerun", str(out / "live.rrd"))
     return out, summary
 
 
@@ -63,6 +64,7 @@ def test_a_run_log_holds_every_message_the_fleet_published(pillar_run):
     # the world publishes truth and links for ticks 0..N and one sense per agent per tick
     assert counts[K.truth] == counts[K.links] == ticks + 1
     assert counts[K.sense("agv1")] == ticks
+    assert all("depth" in msg for m, msg in msgs if m.msg_type == "sense")
     # the agent answers every tick it got: one state and one cmd per cycle (+ hellos)
     states = [msg for m, msg in msgs if m.key == K.state("agv1") and not msg.get("hello")]
     assert len(states) == cycles == ticks
