@@ -57,6 +57,7 @@ class AgentNode:
         self.run_ended = threading.Event()
         self.link: LinkLayer | None = None
         self.brain: AgentBrain | None = None
+        self.last_tick, self.last_t = 0, 0.0     # of the last sense handled (for stats)
 
     # ------------------------------------------------------------ callbacks (zenoh threads)
     def _on_sense(self, sample: zenoh.Sample) -> None:
@@ -195,6 +196,7 @@ class AgentNode:
             if want_plan:
                 pub_plan.put(self._plan_message(sense, out))
             last_tick = sense["tick"]
+            self.last_tick, self.last_t = last_tick, sense["t"]
             last_cmd = protocol.encode("cmd", tick=last_tick, v=out.v, w=out.w)
             pub_cmd.put(last_cmd)
             if sense["t"] >= next_stats_t:
@@ -237,8 +239,9 @@ class AgentNode:
         for key, n in self.drops.dropped.items():
             counters[f"dropped_{key}"] = n
         pub.put(protocol.encode("stats", id=self.opts.agent_id,
-                                tick=tick if tick is not None else max(0, self.brain.counters.cycles),
-                                t=t if t is not None else 0.0, counters=counters, final=final))
+                                tick=self.last_tick if tick is None else tick,
+                                t=self.last_t if t is None else t, counters=counters,
+                                final=final))
 
 
 def run_agent(opts: AgentOptions, conf: zenoh.Config, stop: threading.Event) -> int:

@@ -15,7 +15,9 @@ import numpy as np
 from world_sim.geometry import Bounds, obstacle_gap
 from world_sim.scenario import obstacles_from_tables
 
-TIMING_KEYS = ("timing",)     # fields that legitimately differ between two identical runs
+# fields that legitimately differ between two identical runs (exit_codes: added by the launcher,
+# not in the log, so `summarize` cannot know them)
+TIMING_KEYS = ("timing", "exit_codes")
 
 
 @dataclass
