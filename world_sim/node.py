@@ -24,7 +24,7 @@ import zenoh
 from agv_agent import protocol
 from agv_agent.protocol import DropCounter, Keys
 from world_sim.scenario import FaultSpec, Scenario, agent_config, obstacle_table
-from world_sim.sim import Event, WorldSim
+from world_sim.sim import Event, WorldSim, fault_detail
 
 
 @dataclass
@@ -252,18 +252,34 @@ class WorldNode:
                 return
             if msg["kind"] == "clear":
                 for f in self.sim.faults.clear():
-                    self._publish_event(Event("fault_end", self.sim.t, detail={"kind": f.kind}))
+                    # the full detail, as for a scheduled end: a cleared kill_agent with
+                    # restart must still restart its agent (the launcher reads `restart`)
+                    self._publish_event(Event("fault_end", self.sim.t, detail=fault_detail(f)))
                 continue
             # kill_agent / kill_world are scheduled like link faults; their fault_start and
             # fault_end events are carried out by the launcher, which owns the processes
-            groups = msg.get("groups") or ()
+            groups = msg.get("groups") or []
+            pairs = msg.get("pairs") or []
+            # issue 6: `groups`/`pairs` are schema "any" and ids are free text; a malformed or
+            # unknown one (e.g. kill_agent of "world": the launcher would kill the world) is
+            # dropped and counted rather than crashing this loop or reaching the launcher
+            def known(xs) -> bool:
+                return isinstance(xs, list) and all(isinstance(a, str) and a in self.sim.bodies
+                                                    for a in xs)
+
+            if not (isinstance(groups, list) and isinstance(pairs, list)
+                    and all(known(g) for g in groups)
+                    and all(known(q) and len(q) == 2 for q in pairs)
+                    and known(list(msg.get("agents") or ()))):
+                self.inbox.drops.dropped["faults_bad_agents"] += 1
+                continue
             self.sim.inject(FaultSpec(
                 at=max(self.sim.t, msg.get("at", self.sim.t)),
                 duration=msg.get("duration", 1.0), kind=msg["kind"],
                 agents=tuple(msg.get("agents") or ()),
                 probability=msg.get("probability", 1.0), delay_ms=msg.get("delay_ms", 0.0),
-                groups=tuple(tuple(g) for g in groups if isinstance(g, list)),
-                pairs=tuple(tuple(p) for p in (msg.get("pairs") or ())),
+                groups=tuple(tuple(g) for g in groups),
+                pairs=tuple(tuple(q) for q in pairs),
                 restart=bool(msg.get("restart", False))))
 
     def _publish_tick_outputs(self, table) -> None:
