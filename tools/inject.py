@@ -220,7 +220,8 @@ def inject(msg: dict, args) -> int:
             if not confirmed:
                 print(json.dumps(out))
                 print(f"error: the world did not announce fault_start of {msg['kind']} within "
-                      f"{args.timeout:g} s", file=sys.stderr)
+                      f"{args.timeout:g} s (it drops faults naming agents not in its scenario;"
+                      " a later --at starts later)", file=sys.stderr)
                 return 1
             out["event"] = {k: confirmed[0][k] for k in ("tick", "t", "detail")
                             if k in confirmed[0]}
