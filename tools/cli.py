@@ -30,6 +30,32 @@ PLUGIN_COMMANDS = {
 }
 
 
+GENERATED = {"warehouse": "shelf rows, single- and two-lane aisles; size grows with --agents N"}
+
+
+def _materialise(arg: str, agents: int | None, seed: int | None, out: Path) -> str:
+    """A generated scenario (`warehouse`) becomes a TOML file in the run's folder, so the world
+    process, a later rerun and the user all read the same scenario."""
+    if arg not in GENERATED:
+        if agents is not None:
+            print(f"error: --agents applies to generated scenarios ({', '.join(GENERATED)}), "
+                  f"not to {arg}", file=sys.stderr)
+            raise SystemExit(2)
+        return arg
+    import tomli_w
+
+    from world_sim.warehouse import warehouse
+
+    n = 8 if agents is None else agents
+    if n < 1:
+        print("error: --agents must be >= 1", file=sys.stderr)
+        raise SystemExit(2)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "scenario.toml"
+    path.write_text(tomli_w.dumps(warehouse(n, seed or 0)))
+    return str(path)
+
+
 def _scenario_or_exit(arg: str, **overrides):
     from world_sim.scenario import ScenarioError, load_scenario, warn
 
@@ -71,16 +97,19 @@ def cmd_scenarios(args) -> int:
             print(f"{name:<24} {len(sc.agents):>2} AGVs  {sc.description}")
         except ScenarioError as exc:
             print(f"{name:<24} BROKEN: {exc}")
+    for name, text in GENERATED.items():
+        print(f"{name:<24}  N AGVs  generated: {text}")
     return 0
 
 
 def cmd_run(args) -> int:
     from agv_tools.launcher import RunOptions, install_stop_handlers, print_table, run_fleet
 
-    sc = _scenario_or_exit(args.scenario, **_overrides(args))
+    scenario = _materialise(args.scenario, args.agents, args.seed, Path(args.out))
+    sc = _scenario_or_exit(scenario, **_overrides(args))
     stop = threading.Event()
     install_stop_handlers(stop)
-    opts = RunOptions(scenario_arg=args.scenario, out=Path(args.out), ns=args.ns,
+    opts = RunOptions(scenario_arg=scenario, out=Path(args.out), ns=args.ns,
                       realtime=args.realtime, seed=args.seed, planner=args.planner,
                       tracker=args.tracker, map=args.map_kind, radio=args.radio,
                       record=not args.no_record, rerun=args.rerun, quiet=args.quiet,
@@ -160,7 +189,8 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                                    "show progress, and write DIR/summary.json, DIR/fleet.mcap "
                                    "and DIR/trajectories.png. Exit 0 when the run completed "
                                    "(whatever its outcome), 2 on bad input, 1 on failure.")
-    p.add_argument("scenario", help="built-in name (see `agv-fleet scenarios`) or a TOML path")
+    p.add_argument("scenario", help="built-in name (see `agv-fleet scenarios`), `warehouse`, "
+                                    "or a TOML path")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--realtime", action="store_true",
                    help="run on the wall clock instead of lockstep")
@@ -172,6 +202,8 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--plan-scores", action="store_true",
                    help="agents add every sample's per-critic scores to their plan messages "
                         "(for the viewer; costs about half the fleet's CPU)")
+    p.add_argument("--agents", type=int, metavar="N",
+                   help="generated scenarios (warehouse): number of AGVs (default 8)")
     _add_kind_flags(p)
     p.set_defaults(func=cmd_run)
 
