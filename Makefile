@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test unit integration bench clean venv
+.PHONY: demo test unit integration bench clean venv sysdeps
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -14,16 +14,24 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+# The LAN tests emulate hosts with network namespaces (iproute2) and inject packet loss with
+# iptables. As root, install what is missing; otherwise those tests skip and say why.
+sysdeps:
+	@if [ "$$(id -u)" = 0 ] && ! { command -v iptables && command -v ip; } >/dev/null 2>&1; then \
+		echo "installing iptables and iproute2 for the LAN tests"; \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq iptables iproute2 >/dev/null; \
+	fi
+
 demo: $(STAMP)
 	$(BIN)/agv-fleet run paper-random --out runs/demo
 
-test: $(STAMP)
+test: $(STAMP) sysdeps
 	$(BIN)/python -m pytest -q tests
 
 unit: $(STAMP)
 	$(BIN)/python -m pytest -q tests/unit
 
-integration: $(STAMP)
+integration: $(STAMP) sysdeps
 	$(BIN)/python -m pytest -q tests/integration
 
 bench: $(STAMP)

@@ -2,12 +2,16 @@
 
 Keys (agv_agent.protocol.Keys):
   queries    sim/{id}/config          (so a remote agent needs only its id)
-  subscribes sim/{id}/sense, fleet/*/state, sim/events, liveliness alive/*
+  subscribes sim/{id}/sense, fleet/{near}/state, sim/events, liveliness alive/*
   publishes  sim/{id}/cmd, fleet/{id}/state, fleet/{id}/plan (only while someone listens),
              fleet/{id}/stats, liveliness alive/{id}
 
+Scale: the agent subscribes to the states of the agents its sense lists as `near` (within
+r_c + 2 m, from the world's radio model), one subscription per neighbour, so what it receives
+grows with its neighbourhood, not with the fleet; with `--radio real` it subscribes to all.
+
 Start-up: after its subscribers are declared the agent says hello (a state flagged `hello`)
-until it has heard every other agent, and only then declares its liveliness token; the world
+until it has heard every agent near its start, and only then declares its liveliness token; the world
 starts when all tokens are up, so every peer route exists before tick 0. Each tick it waits
 (bounded) for the previous tick's state of every sender its sense row lists, which makes
 lockstep runs reproducible. When the world goes silent it commands zero and, after a bounded
@@ -15,11 +19,16 @@ wait, exits.
 """
 from __future__ import annotations
 
+import math
 import queue
+import resource
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
+
+import numpy as np
 
 import zenoh
 
@@ -39,6 +48,7 @@ class AgentOptions:
     sense_timeout_s: float = 1.0        # no sense for this long: command zero (brake)
     world_timeout_s: float = 15.0       # no sense for this long: the world is gone, exit
     stats_every_s: float = 1.0          # sim time between stats messages
+    unsubscribe_after_s: float = 5.0    # drop a state subscription once not near for this long
     plan_scores: bool = False           # add samples and per-critic scores to `plan`
 
 
@@ -58,14 +68,29 @@ class AgentNode:
         self.link: LinkLayer | None = None
         self.brain: AgentBrain | None = None
         self.last_tick, self.last_t = 0, 0.0     # of the last sense handled (for stats)
+        self.session = None
+        self.state_subs: dict = {}               # sender id (or "*") -> subscriber
+        self.near_seen: dict[str, float] = {}    # sender id -> sim time last listed as near
+        self._count_lock = threading.Lock()
+        self.msgs_in = 0
+        self.latency_ms: deque = deque(maxlen=20_000)
+        self.cpu_ms: deque = deque(maxlen=20_000)
+        self.missed_cycles = 0
+
+    def _count(self) -> None:
+        with self._count_lock:
+            self.msgs_in += 1
 
     # ------------------------------------------------------------ callbacks (zenoh threads)
     def _on_sense(self, sample: zenoh.Sample) -> None:
+        self._count()
         msg = protocol.decode("sense", sample.payload.to_bytes(), self.drops)
         if msg is not None:
+            msg["_received"] = time.monotonic()    # local only: for the deadline check
             self.senses.put(msg)
 
     def _on_state(self, sample: zenoh.Sample) -> None:
+        self._count()
         msg = protocol.decode("state", sample.payload.to_bytes(), self.drops)
         if msg is None:
             return
@@ -78,6 +103,7 @@ class AgentNode:
             self.cond.notify_all()
 
     def _on_event(self, sample: zenoh.Sample) -> None:
+        self._count()
         msg = protocol.decode("events", sample.payload.to_bytes(), self.drops)
         if msg is not None and msg["kind"] == "run_end":
             self.run_ended.set()
@@ -122,11 +148,15 @@ class AgentNode:
         pub_state = session.declare_publisher(k.state(me))
         pub_plan = session.declare_publisher(k.plan(me))
         pub_stats = session.declare_publisher(k.stats(me))
+        self.session = session
         subs = [session.declare_subscriber(k.sense(me), self._on_sense),
-                session.declare_subscriber(k.all_states, self._on_state),
                 session.declare_subscriber(k.events, self._on_event),
                 session.liveliness().declare_subscriber(k.all_alive, self._on_alive)]
-        peers = set(world["agents"]) - {me}
+        peers = self._initial_peers(config)
+        if world.get("radio") == "real":
+            self.state_subs["*"] = session.declare_subscriber(k.all_states, self._on_state)
+        else:
+            self._subscribe_states(peers, 0.0)
         self._hello(pub_state, peers, config)
         token = session.liveliness().declare_token(k.alive(me))
         try:
@@ -134,8 +164,31 @@ class AgentNode:
         finally:
             self._publish_stats(pub_stats, final=True)
             token.undeclare()
-            for s in subs:
+            for s in subs + list(self.state_subs.values()):
                 s.undeclare()
+
+    def _initial_peers(self, config: dict) -> set:
+        """Peers near this AGV's start: whom to hear before joining (all of them with a real
+        radio, where the world does not model range)."""
+        world, me = config["world"], config["agent"]
+        x, y = me["start"][:2]
+        reach = float(world["comm_range"]) + protocol.NEAR_MARGIN
+        return {i for i, p in world["agents"].items() if i != me["id"] and (
+            world.get("radio") == "real" or math.hypot(p[0] - x, p[1] - y) <= reach)}
+
+    def _subscribe_states(self, near, t: float) -> None:
+        """One subscription per near neighbour; dropped once it has not been near for a while
+        (hysteresis, so an AGV on the edge of the margin does not churn declarations)."""
+        if "*" in self.state_subs:
+            return
+        for tx in near:
+            self.near_seen[tx] = t
+            if tx not in self.state_subs:
+                self.state_subs[tx] = self.session.declare_subscriber(self.keys.state(tx),
+                                                                      self._on_state)
+        for tx in list(self.state_subs):
+            if t - self.near_seen.get(tx, t) > self.opts.unsubscribe_after_s:
+                self.state_subs.pop(tx).undeclare()
 
     def _hello(self, pub_state, peers: set, config: dict) -> None:
         a = config["agent"]
@@ -186,19 +239,25 @@ class AgentNode:
                 if sense["tick"] == last_tick and last_cmd is not None:
                     pub_cmd.put(last_cmd)
                 continue
+            if "near" in sense:
+                self._subscribe_states(sense["near"], sense["t"])
+            cpu0 = time.process_time()
             neighbours = self._neighbours(sense, dt)
             # plans go out only while someone listens; per-critic scores (420 samples x each
             # critic, ~half the fleet's CPU when encoded every cycle) only when asked for
             want_plan = pub_plan.matching_status.matching
             want_scores = want_plan and self.opts.plan_scores
             out = self.brain.step(sense, neighbours, want_scores=want_scores)
-            pub_state.put(protocol.encode("state", **out.state))
+            pub_state.put(protocol.encode("state", **out.state, stamp_ns=time.time_ns()))
             if want_plan:
                 pub_plan.put(self._plan_message(sense, out))
             last_tick = sense["tick"]
             self.last_tick, self.last_t = last_tick, sense["t"]
             last_cmd = protocol.encode("cmd", tick=last_tick, v=out.v, w=out.w)
             pub_cmd.put(last_cmd)
+            self.cpu_ms.append((time.process_time() - cpu0) * 1e3)
+            if time.monotonic() - sense["_received"] > dt:
+                self.missed_cycles += 1
             if sense["t"] >= next_stats_t:
                 self._publish_stats(pub_stats, tick=last_tick, t=sense["t"])
                 next_stats_t = sense["t"] + self.opts.stats_every_s
@@ -215,7 +274,13 @@ class AgentNode:
                         self.drops.dropped["peer_wait_timeout"] += 1
                         break
                     self.cond.wait(left)
-            return self.link.deliver(tick, sense["t"], hear, dt)
+            delivered = self.link.deliver(tick, sense["t"], hear, dt)
+            now_ns = time.time_ns()
+            for tx in hear:   # publish -> this planner, for the fresh states of this tick
+                m = self.link.known.get(tx)
+                if m is not None and m["tick"] == tick - 1 and "stamp_ns" in m:
+                    self.latency_ms.append((now_ns - m["stamp_ns"]) / 1e6)
+            return delivered
 
     def _plan_message(self, sense: dict, out) -> bytes:
         plan = out.plan
@@ -236,12 +301,29 @@ class AgentNode:
             return
         counters = dict(self.brain.stats())
         counters["dropped"] = self.drops.total()
+        counters.update(self._runtime_counters())
         for key, n in self.drops.dropped.items():
             counters[f"dropped_{key}"] = n
         pub.put(protocol.encode("stats", id=self.opts.agent_id,
                                 tick=self.last_tick if tick is None else tick,
                                 t=self.last_t if t is None else t, counters=counters,
                                 final=final))
+
+
+    def _runtime_counters(self) -> dict:
+        def pct(xs, q):
+            return float(np.percentile(xs, q)) if xs else 0.0
+
+        with self._count_lock:
+            msgs_in = self.msgs_in
+        return {
+            "msgs_in": msgs_in, "missed_cycles": self.missed_cycles,
+            "cpu_ms_p50": pct(self.cpu_ms, 50), "cpu_ms_p99": pct(self.cpu_ms, 99),
+            "latency_ms_p50": pct(self.latency_ms, 50),
+            "latency_ms_p99": pct(self.latency_ms, 99),
+            "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+            "state_subscriptions": len(self.state_subs),
+        }
 
 
 def run_agent(opts: AgentOptions, conf: zenoh.Config, stop: threading.Event) -> int:

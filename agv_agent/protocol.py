@@ -16,6 +16,7 @@ import msgpack
 SCHEMA_VERSION = 1
 VERSION_KEY = "ver"
 DEFAULT_NS = "agv"
+NEAR_MARGIN = 2.0                      # m beyond r_c that `sense.near` covers
 MAX_PAYLOAD = 4 * 1024 * 1024          # bytes; a sense frame is ~10 kB, anything huge is hostile
 _MAX_ID_LEN = 64
 MODES = ("driving", "yielding", "retreating", "arrived", "stopped")
@@ -156,6 +157,9 @@ SCHEMAS: dict[str, dict[str, F]] = {
         # link row for this agent: sender id -> [loss probability, delay ms]
         "hear": F("map", values=F("floats", n=2, lo=0.0, hi=1e6), max_len=4096),
         "halted": F("bool", required=False),                    # collided / braked by the world
+        # agents within r_c + a margin (radio permitting or not): whose states to subscribe to,
+        # before they come into range; absent with --radio real (subscribe to everyone)
+        "near": F("strs", required=False, max_len=4096),
     },
     # agent -> world
     "cmd": {"tick": _TICK, "v": _SPEED, "w": _SPEED},
@@ -170,6 +174,7 @@ SCHEMAS: dict[str, dict[str, F]] = {
         "mode": F("str", choices=MODES),
         "goal": F("floats", n=2, lo=-_BIG, hi=_BIG),
         "plan_ms": F("float", required=False, lo=0.0, hi=1e6),
+        "stamp_ns": F("int", required=False, lo=0, hi=2**63),   # wall clock at publish
         # published before the run starts, to open routes to every peer; never planned with
         "hello": F("bool", required=False),
     },

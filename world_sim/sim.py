@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from agv_agent.protocol import NEAR_MARGIN
 from world_sim.faults import FaultSchedule
 from world_sim.localisation import noisy_fix
 from world_sim.physics import Body, contacts, step_body
@@ -136,12 +137,22 @@ class WorldSim:
         pos = {i: (b.x, b.y) for i, b in self.bodies.items() if i not in self.lost}
         return link_table(pos, self.scenario.comm_range, self.faults.now(), self.scenario.radio)
 
+    def near(self, agent_id: str) -> list[str]:
+        """Agents within r_c + NEAR_MARGIN: the ones whose states this agent subscribes to.
+        The margin lets a subscription exist well before a sender comes into range."""
+        b = self.bodies[agent_id]
+        reach = self.scenario.comm_range + NEAR_MARGIN
+        return [i for i, o in self.bodies.items() if i != agent_id and i not in self.lost
+                and math.hypot(o.x - b.x, o.y - b.y) <= reach]
+
     def sense(self, agent_id: str, hear: dict) -> dict:
         """The sense message fields for one agent this tick."""
         a = self.scenario.agent(agent_id)
         b = self.bodies[agent_id]
         out = {"tick": self.tick, "t": self.t, "enc": list(b.encoder_ticks()), "hear": hear,
                "halted": b.halted}
+        if self.scenario.radio == "sim":
+            out["near"] = self.near(agent_id)
         fix = a.sections["localisation"]
         if fix.rate_hz > 0:
             every = max(1, int(round(self.scenario.control_hz / fix.rate_hz)))

@@ -34,8 +34,10 @@ def test_flooded_world_and_agent_drop_count_and_complete(tmp_path):
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     keys = Keys("agv")
+    # --radio real: the agent then subscribes to every `fleet/*/state` (with the simulated
+    # radio it subscribes only to near, known peers, and an intruder's key never reaches it)
     world = cli("world", "pillar", "--listen", endpoint, "--require", "tester",
-                "--planner", "baseline", "--map", "prior")
+                "--planner", "baseline", "--map", "prior", "--radio", "real")
     agent = cli("agent", "--id", "agv1", "--connect", endpoint, "--listen", "tcp/127.0.0.1:0")
     rng = np.random.default_rng(0)
     with processes(world, agent, logdir=tmp_path) as (pw, pa), bus_session(endpoint) as bus:
