@@ -5,12 +5,18 @@ suffers (loss probability, delay); this layer applies that to the states this ag
 Loss is decided by a hash of (seed, sender, receiver, tick), so a lockstep run loses the same
 messages every time. A neighbour that goes out of reach is not forgotten: its last state is
 kept and ages, and the planner treats old information conservatively.
+
+Trust (issue 8): a state that moved further than the sender could have driven since its
+previous state, or claims a speed beyond the limit, is flagged (`counters["implausible_state"]`)
+and not stored, so the last trusted state keeps ageing. The bound grows with the elapsed sim
+time, so a sender whose estimate really jumped (a large localisation correction) is trusted
+again once the jump is reachable at v_max.
 """
 from __future__ import annotations
 
 import math
 import zlib
-from collections import deque
+from collections import Counter, deque
 from dataclasses import dataclass, field
 
 from agv_agent.planner.types import NeighbourState
@@ -34,6 +40,11 @@ class LinkLayer:
     known: dict[str, dict] = field(default_factory=dict)       # sender -> last delivered
     heard_from: set = field(default_factory=set)               # any message, hellos included
     vanished: set = field(default_factory=set)                 # liveliness says gone
+    # plausibility of received states; v_max = inf (the default) turns the check off
+    v_max: float = math.inf            # the senders' speed limit [m/s] (RobotParams.v_max)
+    speed_margin: float = 0.5          # m/s beyond v_max: wheel noise, slip, estimate error
+    jump_margin: float = 0.5           # m on top: a localisation fix corrects the estimate
+    counters: Counter = field(default_factory=Counter)         # implausible_state
 
     def receive(self, msg: dict) -> None:
         """Store a validated state message (called from the subscriber thread, under a lock)."""
@@ -46,7 +57,24 @@ class LinkLayer:
         q = self.received.setdefault(tx, deque(maxlen=HISTORY))
         if q and msg["tick"] <= q[-1]["tick"]:
             return  # duplicate or reordered: keep the newest
+        if not self.plausible(msg, q[-1] if q else None):
+            self.counters["implausible_state"] += 1
+            return  # distrusted: the previous trusted state keeps ageing
         q.append(msg)
+
+    def plausible(self, msg: dict, prev: dict | None) -> bool:
+        """Could the sender have got from `prev` to `msg`? |v| <= v_max + speed margin, and
+        distance <= (v_max + speed margin) * elapsed sim time + jump margin."""
+        if not math.isfinite(self.v_max):
+            return True
+        speed = self.v_max + self.speed_margin
+        if abs(msg["v"]) > speed:
+            return False
+        if prev is None:
+            return True      # the first state is taken on trust (the ACL says who sent it)
+        elapsed = max(0.0, msg["t"] - prev["t"])
+        jump = math.hypot(msg["pose"][0] - prev["pose"][0], msg["pose"][1] - prev["pose"][1])
+        return jump <= speed * elapsed + self.jump_margin
 
     def newest_tick(self, tx: str) -> int:
         q = self.received.get(tx)
