@@ -44,7 +44,8 @@ class LinkLayer:
     v_max: float = math.inf            # the senders' speed limit [m/s] (RobotParams.v_max)
     speed_margin: float = 0.5          # m/s beyond v_max: wheel noise, slip, estimate error
     jump_margin: float = 0.5           # m on top: a localisation fix corrects the estimate
-    counters: Counter = field(default_factory=Counter)         # implausible_state
+    counters: Counter = field(                                  # in every stats message
+        default_factory=lambda: Counter(implausible_state=0))
 
     def receive(self, msg: dict) -> None:
         """Store a validated state message (called from the subscriber thread, under a lock)."""

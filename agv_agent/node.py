@@ -143,7 +143,9 @@ class AgentNode:
         self.lockstep = world.get("mode", "lockstep") == "lockstep"
         self.brain = AgentBrain(config)
         with self.cond:
-            self.link = LinkLayer(me, int(world["seed"]))
+            # states that move faster than this AGV could (a fleet of one robot type)
+            self.link = LinkLayer(me, int(world["seed"]),
+                                  v_max=float(config["agent"]["robot"]["v_max"]))
         pub_cmd = session.declare_publisher(k.cmd(me))
         pub_state = session.declare_publisher(k.state(me))
         pub_plan = session.declare_publisher(k.plan(me))
@@ -301,6 +303,8 @@ class AgentNode:
             return
         counters = dict(self.brain.stats())
         counters["dropped"] = self.drops.total()
+        with self.cond:   # implausible_state (agv_agent/link.py), counted in zenoh threads
+            counters.update(self.link.counters if self.link is not None else {})
         counters.update(self._runtime_counters())
         for key, n in self.drops.dropped.items():
             counters[f"dropped_{key}"] = n

@@ -73,7 +73,7 @@ def test_check_is_off_by_default_and_senders_are_independent():
     plain = LinkLayer("me", seed=0)                         # the old constructor
     plain.receive(_state("b", 0))
     plain.receive(_state("b", 1, x=50.0, v=40.0))
-    assert plain.newest_tick("b") == 1 and not plain.counters
+    assert plain.newest_tick("b") == 1 and plain.counters["implausible_state"] == 0
     link = _link()
     link.receive(_state("b", 0))
     link.receive(_state("c", 1, x=50.0))                   # c's first state: nothing to compare
