@@ -27,6 +27,7 @@ PLUGIN_COMMANDS = {
     "eval": ("evaluate", "batch evaluation: baseline vs improved, random suites, dropouts"),
     "inject": ("inject", "inject a fault into a running fleet"),
     "router": ("router", "run a Zenoh router (rendezvous for clients on a LAN)"),
+    "secure": ("secure", "generate credentials, an ACL and per-process Zenoh configs"),
 }
 
 
