@@ -94,6 +94,8 @@ class AgentNode:
         msg = protocol.decode("state", sample.payload.to_bytes(), self.drops)
         if msg is None:
             return
+        if "stamp_ns" in msg and not msg.get("hello"):   # transport latency, publish -> here
+            self.latency_ms.append((time.time_ns() - msg["stamp_ns"]) / 1e6)
         if self.keys.agent_of(sample.key_expr) != msg["id"]:
             self.drops.dropped["state_id_mismatch"] += 1   # a state must come from its own key
             return
@@ -235,6 +237,13 @@ class AgentNode:
                           file=sys.stderr)
                     return 1
                 continue
+            if not self.lockstep:   # realtime: act on the newest sense, never on a backlog
+                sense = self._newest(sense)
+                if sense is None:
+                    continue
+            if last_tick < 0:       # count traffic from the first tick on, not the start-up
+                with self._count_lock:
+                    self.msgs_in = 0
             last_sense_wall = time.monotonic()
             braked = False
             if sense["tick"] <= last_tick:       # the world resent a tick: answer it again
@@ -265,6 +274,19 @@ class AgentNode:
                 next_stats_t = sense["t"] + self.opts.stats_every_s
         return 0
 
+    def _newest(self, sense: dict) -> dict | None:
+        """Drain the queue; the newest sense wins, the skipped ones are counted."""
+        while True:
+            try:
+                nxt = self.senses.get_nowait()
+            except queue.Empty:
+                return sense
+            if nxt is None:                     # run end
+                return None
+            if sense is not None:
+                self.drops.dropped["stale_sense"] += 1
+            sense = nxt
+
     def _neighbours(self, sense: dict, dt: float):
         tick, hear = sense["tick"], sense["hear"]
         with self.cond:
@@ -276,13 +298,7 @@ class AgentNode:
                         self.drops.dropped["peer_wait_timeout"] += 1
                         break
                     self.cond.wait(left)
-            delivered = self.link.deliver(tick, sense["t"], hear, dt)
-            now_ns = time.time_ns()
-            for tx in hear:   # publish -> this planner, for the fresh states of this tick
-                m = self.link.known.get(tx)
-                if m is not None and m["tick"] == tick - 1 and "stamp_ns" in m:
-                    self.latency_ms.append((now_ns - m["stamp_ns"]) / 1e6)
-            return delivered
+            return self.link.deliver(tick, sense["t"], hear, dt)
 
     def _plan_message(self, sense: dict, out) -> bytes:
         plan = out.plan

@@ -18,6 +18,10 @@ from world_sim.scenario import obstacles_from_tables
 # fields that legitimately differ between two identical runs (exit_codes: added by the launcher,
 # not in the log, so `summarize` cannot know them)
 TIMING_KEYS = ("timing", "exit_codes")
+# per-agent runtime counters from the agents' stats messages, reported under timing.agents
+RUNTIME_KEYS = ("cycles", "cpu_ms_p50", "cpu_ms_p99", "cycle_ms_p50", "cycle_ms_p99",
+                "latency_ms_p50", "latency_ms_p99", "msgs_in", "missed_cycles", "rss_mb",
+                "state_subscriptions")
 
 
 @dataclass
@@ -171,6 +175,9 @@ class SummaryBuilder:
                                        for i, ag in sorted(self.agents.items())},
                 "dropped_messages": {i: int(ag.stats.get("dropped", 0))
                                      for i, ag in sorted(self.agents.items())},
+                "agents": {i: {k: _r(ag.stats.get(k), 3) for k in RUNTIME_KEYS}
+                           for i, ag in sorted(self.agents.items())},
+                "world_deadline_misses": {i: int(n) for i, n in sorted(misses.items())},
             },
         }
 

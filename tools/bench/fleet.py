@@ -1,0 +1,78 @@
+"""How the fleet's cost grows with N: warehouse floors at constant density, N AGV processes.
+
+One JSON object {"rows": [{agents, missed_fraction, cycle_ms_p50, cycle_ms_p99, rss_mb,
+msgs_in_per_agent_s, latency_ms_p99, ...}, ...]}:
+- missed_fraction: realtime, the share of (tick, agent) pairs whose command had not reached the
+  world by the next period; lockstep, the share of agent cycles longer than the period;
+- cycle_ms: the agent process's CPU time per control cycle (all its threads), median of the
+  agents' p50 and the largest p99;
+- rss_mb: peak resident memory of the largest agent process;
+- msgs_in_per_agent_s: messages an agent receives per sim second (mean over agents);
+- latency_ms_p99: state latency from a neighbour's publish to this agent's planner (largest
+  agent p99; wall clocks of one machine).
+"""
+from __future__ import annotations
+
+import tempfile
+import threading
+from pathlib import Path
+
+import numpy as np
+import tomli_w
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--agents", default="4,8,16,32", help="fleet sizes (default 4,8,16,32)")
+    parser.add_argument("--realtime", action="store_true", help="wall clock (the targets' mode)")
+    parser.add_argument("--seconds", type=float, default=20.0,
+                        help="sim seconds per fleet size (default 20)")
+    parser.add_argument("--map", dest="map_kind", choices=("camera", "prior"), default=None,
+                        help="default: camera (the scenario default)")
+    parser.add_argument("--record", action="store_true", help="also record fleet.mcap")
+    parser.add_argument("--seed", type=int, default=0)
+
+
+def run(args) -> dict:
+    from agv_tools.launcher import RunOptions, run_fleet
+    from world_sim.scenario import load_scenario
+    from world_sim.warehouse import warehouse
+
+    rows = []
+    for n in [int(x) for x in str(args.agents).split(",") if x]:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "scenario.toml"
+            path.write_text(tomli_w.dumps(warehouse(n, args.seed, duration_s=args.seconds)))
+            sc = load_scenario(str(path)).with_overrides(mapping=args.map_kind)
+            opts = RunOptions(scenario_arg=str(path), out=Path(tmp) / "run",
+                              realtime=args.realtime, map=args.map_kind, record=args.record,
+                              progress=False, quiet=True, start_timeout_s=300.0)
+            code, s = run_fleet(sc, opts, threading.Event())
+        if code != 0 or s is None:
+            rows.append({"agents": n, "error": f"run failed (exit {code})"})
+            continue
+        per = s["timing"]["agents"]
+        sim = max(s["sim_time_s"], 1e-9)
+        ticks = max(1.0, sim * sc.control_hz)
+        if args.realtime:
+            missed = s["timing"]["deadline_misses"] / (ticks * n)
+        else:
+            missed = sum((a["missed_cycles"] or 0) for a in per.values()) / max(
+                1.0, sum((a["cycles"] or 0) for a in per.values()))
+
+        def col(key):
+            return [a[key] for a in per.values() if a.get(key) is not None]
+
+        rows.append({
+            "agents": n, "mode": "realtime" if args.realtime else "lockstep",
+            "missed_fraction": round(missed, 4),
+            "cycle_ms_p50": round(float(np.median(col("cpu_ms_p50"))), 3),
+            "cycle_ms_p99": round(float(max(col("cpu_ms_p99"))), 3),
+            "rss_mb": round(float(max(col("rss_mb"))), 1),
+            "msgs_in_per_agent_s": round(float(np.mean(col("msgs_in"))) / sim, 1),
+            "latency_ms_p99": round(float(max(col("latency_ms_p99"))), 3),
+            "latency_ms_p50": round(float(np.median(col("latency_ms_p50"))), 3),
+            "state_subscriptions_mean": round(float(np.mean(col("state_subscriptions"))), 2),
+            "sim_s": s["sim_time_s"], "rtf": s["timing"]["rtf"],
+            "collisions": len(s["collisions"]),
+        })
+    return {"map": args.map_kind or "camera", "rows": rows}
