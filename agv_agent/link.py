@@ -97,10 +97,22 @@ class LinkLayer:
                 if old is None or msg["tick"] > old["tick"]:
                     self.known[tx] = msg
                 break
-        return [to_neighbour(m, t) for tx, m in sorted(self.known.items())]
+        return [to_neighbour(m, t, stopped=tx in self.vanished)
+                for tx, m in sorted(self.known.items())]
 
 
-def to_neighbour(m: dict, now: float) -> NeighbourState:
+def to_neighbour(m: dict, now: float, stopped: bool = False,
+                 brake: float = 1.0) -> NeighbourState:
+    """A state as the planner sees it. A neighbour whose process vanished (liveliness) is
+    handed on as what it becomes: the world brakes its AGV to rest, so it is a stopped disc
+    at its last pose, grown by the braking distance v^2 / 2b it may still have covered — not a
+    reach region that keeps growing with the age of its last message."""
+    if stopped:
+        v = abs(m["v"])
+        return NeighbourState(
+            id=m["id"], pose=tuple(m["pose"]), v=0.0, w=0.0, vd=(0.0, 0.0, 0.0, 0.0),
+            radius=m["radius"] + v * v / (2.0 * brake),
+            priority=m["priority"], mode="stopped", goal=tuple(m["goal"]), age_s=0.0)
     return NeighbourState(
         id=m["id"], pose=tuple(m["pose"]), v=m["v"], w=m["w"], vd=tuple(m["vd"]),
         radius=m["radius"], priority=m["priority"], mode=m["mode"], goal=tuple(m["goal"]),

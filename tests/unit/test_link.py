@@ -72,3 +72,16 @@ def test_hello_and_own_states_are_not_delivered():
     link.receive({**_state("b", 0), "hello": True})
     link.receive(_state("me", 0))
     assert link.heard_from == {"b"} and link.deliver(1, 0.1, {"b": [0, 0]}, 0.1) == []
+
+
+def test_a_vanished_neighbour_is_a_stopped_disc_not_a_growing_region():
+    link = LinkLayer("me", seed=0)
+    moving = {**_state("b", 5, x=3.0), "v": 0.6}
+    link.receive(moving)
+    [n] = link.deliver(6, 0.6, {"b": [0.0, 0.0]}, 0.1)
+    assert n.v == 0.6 and n.mode == "driving"
+    link.vanished.add("b")
+    [n] = link.deliver(100, 10.0, {}, 0.1)           # long after its last message
+    assert n.v == 0.0 and n.vd == (0.0, 0.0, 0.0, 0.0) and n.age_s == 0.0
+    assert n.mode == "stopped" and n.pose[0] == 3.0
+    assert abs(n.radius - (0.2 + 0.6 ** 2 / 2.0)) < 1e-9   # grown by its braking distance
