@@ -254,7 +254,8 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         mod = _optional_module(f"agv_tools.{module}")
         if mod is None:
             continue
-        p = sub.add_parser(name, help=help_text, description=(mod.__doc__ or help_text))
+        p = sub.add_parser(name, help=help_text, description=(mod.__doc__ or help_text),
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
         mod.add_arguments(p)
         p.set_defaults(func=mod.main)
     return parser
