@@ -4,6 +4,7 @@
   agv-fleet eval tracker [--seeds 0-4]          DWA-direct vs DWA + MPC (improved planner)
   agv-fleet eval random  --n 50 --agents 4-8    seeded random pillar fields, crossing goals
   agv-fleet eval dropout [--n 10]               paper + random suites with 30 % loss, blackouts
+  agv-fleet eval warehouse --agents 8 [--n 5]   generated warehouse floors (seeds 0..n-1)
 
 Each writes DIR/eval_<suite>.csv (one row a run) and DIR/eval_<suite>.json (rows + the table),
 and prints the table. Every run is a real `agv-fleet run` (world + one process per AGV).
@@ -44,12 +45,13 @@ def _range(text: str) -> list[int]:
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("suite", choices=("paper", "tracker", "random", "dropout"))
+    parser.add_argument("suite", choices=("paper", "tracker", "random", "dropout", "warehouse"))
     parser.add_argument("--out", default="runs/eval", help="output folder (default runs/eval)")
     parser.add_argument("--seeds", default="0-4", help="seed range for paper/tracker (0-4)")
     parser.add_argument("--n", type=int, default=None,
                         help="random/dropout: number of random scenarios (50 / 10)")
-    parser.add_argument("--agents", default="4-8", help="random: AGVs per scenario (4-8)")
+    parser.add_argument("--agents", default="4-8",
+                        help="random: AGVs per scenario (4-8); warehouse: fleet sizes (a-b)")
     parser.add_argument("--seed", type=int, default=0, help="random/dropout: suite seed")
     parser.add_argument("--map", dest="map_kind", choices=("camera", "prior"), default=None,
                         help="map for every run (default: the scenario's, camera)")
@@ -75,6 +77,18 @@ def jobs_for(args, out: Path) -> list[Job]:
                 for tr in ("none", "mpc"):
                     jobs.append(Job(sc, sc, seed, f"dwa+{tr}" if tr == "mpc" else "dwa-direct",
                                     planner="improved", tracker=tr, map=args.map_kind))
+    elif args.suite == "warehouse":
+        from world_sim.warehouse import warehouse
+
+        folder = out / "scenarios_warehouse"
+        folder.mkdir(parents=True, exist_ok=True)
+        for k in _range(args.agents):
+            for seed in range(args.n if args.n is not None else 5):
+                path = folder / f"warehouse-{k}-{seed}.toml"
+                path.write_text(tomli_w.dumps(warehouse(k, seed)))
+                for p in planners:
+                    jobs.append(Job(str(path), f"warehouse {k} AGVs", seed, p, planner=p,
+                                    map=args.map_kind))
     else:
         n = args.n if args.n is not None else (50 if args.suite == "random" else 10)
         lo, hi = _range(args.agents)[0], _range(args.agents)[-1]
