@@ -167,7 +167,8 @@ class ImprovedPlanner(DwaPlanner):
         critics = classic_critics(params, robot, sensed_agv_discs) + [
             HideCritic(params.hide_weight, params.hide_time, params.hide_constant,
                        params.hide_predict_neighbours),
-            ReachRegionCritic(robot, params.reach_time, params.agv_margin, params.stale_after_s),
+            ReachRegionCritic(robot, params.reach_time, params.agv_margin, params.stale_after_s,
+                              params.yield_margin),
         ]
         super().__init__(params, robot, critics)
         self.rules = PriorityRules(params, robot)

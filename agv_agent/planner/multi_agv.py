@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from agv_agent.planner.critics import Candidates, Critic
+from agv_agent.planner.priority import goes_first
 from agv_agent.planner.types import NeighbourState, PlanContext
 from agv_agent.robot import RobotParams
 
@@ -146,11 +147,12 @@ class ReachRegionCritic(Critic):
     name = "agv_reach"
 
     def __init__(self, robot: RobotParams, reach_time: float, margin: float,
-                 stale_after_s: float):
+                 stale_after_s: float, yield_margin: float = 0.0):
         super().__init__(0.0)
         self.robot = robot
         self.reach_time = reach_time
         self.margin = margin
+        self.yield_margin = yield_margin
         self.stale_after_s = stale_after_s
         self.least_bad_tol = 0.02      # [m]
         self.mask = None
@@ -166,6 +168,8 @@ class ReachRegionCritic(Critic):
             if d_s > ctx.sense_range + region.v_reach * nb.age_s:
                 continue
             need = self.robot.radius + nb.radius + self.margin
+            if goes_first(nb.priority, nb.id, ctx.priority, ctx.agent_id):
+                need += self.yield_margin     # give way: keep farther from those who go first
             if cand.relaxed:
                 region = ReachRegion(region.x, region.y, region.theta, 0.0, 0.0, 0.0)
                 need = self.robot.radius + nb.radius

@@ -45,6 +45,7 @@ class PlannerParams:
     reach_time: float = 1.0          # "next interval" of the neighbour's reachable region [s]
     agv_margin: float = 0.05         # extra gap kept to the inflated reachable region [m]
     stale_after_s: float = 0.5       # older neighbour info -> full-disc region at max speed [s]
+    yield_margin: float = 0.15       # extra gap a lower-priority AGV keeps to a higher one [m]
 
     # --- priority rules (improved planner) -----------------------------------------------------
     crossing_lookahead: float = 3.0  # both AGVs within this path distance of the crossing [m]
@@ -55,5 +56,9 @@ class PlannerParams:
     head_on_angle_deg: float = 60.0  # headings within this of opposite count as head-on
     pass_margin: float = 0.1         # two AGVs pass side by side if half-width >= r1+r2+this [m]
     retreat_search: float = 4.0      # how far behind itself a retreating AGV looks for room [m]
+    make_way_range: float = 1.6      # a higher AGV this close (centre) with us in its way... [m]
+    make_way_gap: float = 0.25       # ...its lane is r1 + r2 + this wide on each side [m]
+    make_way_speed: float = 0.25     # ...and it is this slow (blocked): step out of its lane [m/s]
+    make_way_timeout_s: float = 15.0 # give up making way for one neighbour after this [s]
     yield_timeout_s: float = 25.0    # give up waiting/retreating for one neighbour after this [s]
     priority_cooldown_s: float = 5.0 # ...and ignore that conflict for this long [s]

@@ -67,6 +67,14 @@ class Decision:
 
 
 @dataclass
+class MakeWay:
+    other: str                    # the blocked higher-priority AGV we step aside for
+    target: np.ndarray            # a free spot beside its lane
+    since: float
+    waiting: bool = False
+
+
+@dataclass
 class Retreat:
     other: str                    # the higher-priority AGV we make room for
     target: np.ndarray | None     # where to wait (None: wait where we are)
@@ -82,6 +90,7 @@ class PriorityRules:
         self.p = params
         self.robot = robot
         self.retreat: Retreat | None = None
+        self.make_way: MakeWay | None = None
         self.cooldown: dict[str, float] = {}        # other id -> ignore its conflicts until t
         self.yield_since: dict[str, float] = {}     # other id -> start of the current wait
 
@@ -173,7 +182,89 @@ class PriorityRules:
                 dec = self.continue_retreat(ctx)
                 if dec is not None:
                     return dec
+        dec = self.continue_make_way(ctx)
+        if dec is not None:
+            return dec
+        for nb in self.higher(ctx):
+            if nb.v < self.p.make_way_speed and self.in_lane(ctx, nb):
+                target = self.aside_target(ctx, nb)
+                if target is not None:
+                    self.make_way = MakeWay(nb.id, target, ctx.t)
+                    dec = self.continue_make_way(ctx)
+                    if dec is not None:
+                        return dec
         return self.crossing(ctx)
+
+    # ------------------------------------------------------------------ (c) make way
+    def lane_coords(self, p, nb):
+        """(along, lateral) of point p in nb's lane frame (origin nb, x along its heading)."""
+        c, s = math.cos(nb.pose[2]), math.sin(nb.pose[2])
+        rx, ry = p[0] - nb.pose[0], p[1] - nb.pose[1]
+        return rx * c + ry * s, c * ry - s * rx
+
+    def lane_half(self, nb) -> float:
+        return self.robot.radius + nb.radius + self.p.make_way_gap
+
+    def in_lane(self, ctx, nb) -> bool:
+        """We stand in the stretch of lane just ahead of nb (within make_way_range)."""
+        along, lat = self.lane_coords(ctx.pose, nb)
+        return 0.0 < along < self.p.make_way_range and abs(lat) < self.lane_half(nb)
+
+    def aside_target(self, ctx, nb):
+        """The nearest free spot out of nb's lane: beside it on our side first, then the other
+        side, a little ahead or behind our place along the lane."""
+        along, lat = self.lane_coords(ctx.pose, nb)
+        c, s = math.cos(nb.pose[2]), math.sin(nb.pose[2])
+        u, n = np.array([c, s]), np.array([-s, c])
+        q = np.array(nb.pose[:2], dtype=float)
+        p = np.asarray(ctx.pose[:2], dtype=float)
+        side = 1.0 if lat > 0.0 else -1.0
+        half = self.lane_half(nb)
+        need = self.robot.radius + self.p.safety_margin + 0.05
+        others = [n_ for n_ in ctx.neighbours if n_.id != nb.id]
+        best, best_cost = None, math.inf
+        for sd in (side, -side):
+            for lat_t in (half + 0.1, half + 0.4):
+                for fwd in (along, along + 0.4, along - 0.3, along + 0.8, along + 1.2):
+                    if fwd < -0.2:
+                        continue
+                    t = q + fwd * u + sd * lat_t * n
+                    seg = p[None, :] + np.linspace(0.0, 1.0, 8)[:, None] * (t - p)[None, :]
+                    if np.any(field_lookup(ctx.field, seg[:, 0], seg[:, 1]) < need):
+                        continue
+                    if any(math.hypot(t[0] - o.pose[0], t[1] - o.pose[1])
+                           < self.robot.radius + o.radius + 0.1 for o in others):
+                        continue
+                    cost = float(np.hypot(*(t - p))) + (0.5 if sd != side else 0.0)
+                    if cost < best_cost:
+                        best, best_cost = t, cost
+        return best
+
+    def continue_make_way(self, ctx) -> Decision | None:
+        m = self.make_way
+        if m is None:
+            return None
+        nb = next((n for n in ctx.neighbours if n.id == m.other), None)
+        done = nb is None or nb.mode in PASSIVE
+        if not done and ctx.t - m.since > self.p.make_way_timeout_s:
+            self.cooldown[m.other] = ctx.t + self.p.priority_cooldown_s
+            done = True
+        if not done:
+            along, _ = self.lane_coords(ctx.pose, nb)
+            d = math.hypot(nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1])
+            # it has passed us (we are behind it) or moved on out of range
+            done = along < -(self.robot.radius + nb.radius) or d > self.p.make_way_range + 1.0
+        if done:
+            self.make_way = None
+            return None
+        d = math.hypot(m.target[0] - ctx.pose[0], m.target[1] - ctx.pose[1])
+        if m.waiting or d <= self.robot.goal_tolerance:
+            m.waiting = True
+            return Decision(mode=T.YIELDING, v_cap=0.0, goal=m.target, hold=abs(ctx.v) < 0.05)
+        err = wrap_angle(math.atan2(m.target[1] - ctx.pose[1], m.target[0] - ctx.pose[0])
+                         - ctx.pose[2])
+        return Decision(mode=T.RETREATING, v_cap=self.robot.v_max * max(math.cos(err), 0.0),
+                        goal=m.target)
 
     def continue_retreat(self, ctx) -> Decision | None:
         r = self.retreat

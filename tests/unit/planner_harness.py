@@ -194,7 +194,7 @@ def simulate(scn: Scenario, kind: str, params: PlannerParams | None = None, dt: 
             pose[i] = np.array(unicycle_step(*pose[i], v, w, dt))
             vel[i] = (v, w)
             if record:
-                traces[a.id].append((t + dt, *pose[i], v, w, p.mode))
+                traces[a.id].append((t + dt, *pose[i], v, w, p.mode, p.n_admissible, dict(p.rejected)))
         t += dt
         for i, a in enumerate(scn.agents):
             x, y = pose[i][0], pose[i][1]
@@ -230,12 +230,71 @@ def simulate(scn: Scenario, kind: str, params: PlannerParams | None = None, dt: 
                   {a.id: planners[i].stalls for i, a in enumerate(scn.agents)}, min_obs, traces)
 
 
+def from_generated(data: dict) -> Scenario:
+    """A world_sim.generate scenario dict (the TOML the real `eval random` writes) -> Scenario."""
+    robot = RobotParams(radius=float(data.get("robot", {}).get("radius", 0.2)))
+    obs = [Cylinder(tuple(o["center"]), float(o["radius"])) for o in data["obstacles"]]
+    agents = [AgentSpec(a["id"], tuple(a["start"]), tuple(a["goal"]), int(a["priority"]), robot)
+              for a in data["agents"]]
+    return Scenario(data["name"], Bounds(*data["world"]["bounds"]), obs, agents,
+                    duration=float(data.get("duration_s", 150.0)),
+                    comm_range=float(data.get("radio", {}).get("comm_range", 6.0)))
+
+
+def random_suite(n: int, agents: str = "4-8", seed: int = 0):
+    """The scenarios of `agv-fleet eval random --n N --agents A --seed S`, in order."""
+    from world_sim.generate import random_pillars
+
+    lo, _, hi = agents.partition("-")
+    lo, hi = int(lo), int(hi or lo)
+    rng = np.random.default_rng([seed, 3])
+    out = []
+    for i in range(n):
+        k = int(rng.integers(lo, hi + 1))
+        out.append(from_generated(random_pillars(seed * 1000 + i, k)))
+    return out
+
+
+def _run_one(args):
+    scn, kind = args
+    r = simulate(scn, kind)
+    return (scn.name, kind, r.success, r.collisions, r.min_separation, r.makespan, r.reached,
+            r.stalls)
+
+
+def main_random(argv):
+    import argparse
+    from multiprocessing import Pool
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=10)
+    ap.add_argument("--agents", default="4-8")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--skip", type=int, default=0)
+    ap.add_argument("--planners", default="improved")
+    ap.add_argument("--jobs", type=int, default=2)
+    a = ap.parse_args(argv)
+    suite = random_suite(a.n, a.agents, a.seed)[a.skip:]
+    jobs = [(s, k) for s in suite for k in a.planners.split(",")]
+    ok = {k: 0 for k in a.planners.split(",")}
+    with Pool(a.jobs) as pool:
+        for name, kind, succ, coll, sep, span, reached, stalls in pool.imap(_run_one, jobs):
+            ok[kind] += succ
+            short = [k for k, v in reached.items() if v is None]
+            print(f"{name:14s} {kind:9s} {'Y' if succ else 'n'} coll={coll[:3]} "
+                  f"sep={sep:.3f} span={span} short={short}", flush=True)
+    print({k: f"{v}/{len(suite)}" for k, v in ok.items()})
+    return 0
+
+
 def paper_scenarios():
     return [paper_random(), paper_corridor(), paper_corridor(0.45, walls=True),
             paper_crossroad(), paper_crossroad(0.4, walls=True)]
 
 
 def main(argv=None):
+    if argv and argv[0] == "random":
+        return main_random(argv[1:])
     print(f"{'scenario':26s} {'planner':9s} {'ok':>3s} {'coll':>4s} {'minsep':>7s} "
           f"{'makespan':>8s}  modes")
     for scn in paper_scenarios():
