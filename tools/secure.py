@@ -1,6 +1,6 @@
 """`agv-fleet secure`: credentials, an access-control list and one Zenoh config per process.
 
-  agv-fleet secure paper-random --out secure/ --router 10.0.0.1:7447 [--tls]
+  agv-fleet secure paper-random --out secure/ --router 10.0.0.1:7447 [--no-tls]
 
 Topology (deploy/secure/README.md): every process is a Zenoh *client* of one router, and the
 router is the only place that enforces the ACL. Clients never connect to each other, so no
@@ -8,11 +8,12 @@ message can bypass the router, and only the router holds the password dictionary
 AGV knows its own password, not the others'. (In a peer mesh every peer would have to hold
 every password to authenticate the others, so any one compromised AGV could impersonate all.)
 
-Authentication: zenoh user/password (`transport/auth/usrpwd`), one random password per process.
-Zenoh proves the password with a challenge, so it does not cross the wire, but plain TCP
-neither encrypts the traffic nor lets a client check that it talks to the real router; `--tls`
-adds a TLS link with a generated CA and a router certificate (clients verify the router's name;
-requires the `openssl` command), and usernames stay the identity the ACL binds.
+Authentication: zenoh user/password (`transport/auth/usrpwd`), one random password per process;
+the usernames are the identities the ACL binds. Links are TLS by default: a generated CA and a
+router certificate for the router's address (the `openssl` command), so traffic is encrypted and
+a client refuses a fake router. `--no-tls` gives user/password over plain TCP: still no access
+without a password, but the traffic can be read, and a man in the middle on the LAN could
+relay a login; use it only on a segment you trust.
 
 ACL (on the router, default deny), per role, `ingress` = what a process may send:
   world      put sim/*/sense, sim/links, sim/events, sim/truth; reply + queryable sim/*/config;
@@ -26,6 +27,7 @@ Passwords come from `secrets` (the OS CSPRNG), deliberately not from a seeded ge
 """
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import secrets
@@ -57,7 +59,7 @@ class SecureParams:
     ns: str = DEFAULT_NS
     router: str = DEFAULT_ROUTER        # HOST:PORT the clients connect to
     listen: str = ""                    # HOST:PORT the router listens on ("" = 0.0.0.0:PORT)
-    tls: bool = False                   # TLS links with a generated CA (needs `openssl`)
+    tls: bool = True                    # TLS links with a generated CA (needs `openssl`)
     install_dir: str = ""               # where DIR will be on the hosts ("" = DIR itself)
     password_bytes: int = 24            # entropy per password [bytes]
 
@@ -164,7 +166,7 @@ def _write_secret(path: Path, text: str) -> None:
 
 
 def _openssl(*argv: str) -> None:
-    p = subprocess.run(["openssl", *argv], capture_output=True, text=True)
+    p = subprocess.run(["openssl", *argv], capture_output=True, text=True, check=False)
     if p.returncode != 0:
         raise RuntimeError(f"openssl {argv[0]} failed: {p.stderr.strip()[-400:]}")
 
@@ -173,7 +175,8 @@ def make_tls(out: Path, router_host: str) -> None:
     """A CA and a router certificate for `router_host` (DNS name or IP), with `openssl`.
     The CA key is used once and not kept: regenerate the set to add a process."""
     if shutil.which("openssl") is None:
-        raise SecureError("--tls needs the openssl command (apt-get install openssl)")
+        raise SecureError("TLS needs the openssl command (apt-get install openssl), "
+                          "or give --no-tls")
     d = out / TLS_DIR
     d.mkdir(parents=True, exist_ok=True)
     is_ip = router_host.replace(".", "").isdigit() or ":" in router_host
@@ -191,7 +194,9 @@ def make_tls(out: Path, router_host: str) -> None:
             f"subjectAltName={san}\nbasicConstraints=CA:FALSE\n"
             "keyUsage=critical,digitalSignature\nextendedKeyUsage=serverAuth\n")
         _openssl("x509", "-req", "-in", str(t / "router.csr"), "-CA", str(d / "ca.pem"),
-                 "-CAkey", str(t / "ca.key"), "-CAcreateserial", "-out", str(d / "router.pem"),
+                 "-CAkey", str(t / "ca.key"), "-CAcreateserial",
+                 "-CAserial", str(t / "ca.srl"),
+                 "-out", str(d / "router.pem"),
                  "-days", str(CERT_DAYS), "-extfile", str(t / "ext.cnf"))
         _write_secret(d / "router.key", (t / "router.key").read_text())
 
@@ -233,16 +238,17 @@ def generate(agents: tuple[str, ...], out: Path, p: SecureParams = SecureParams(
 
 def usage(manifest: dict, agents: tuple[str, ...], scenario: str, p: SecureParams) -> str:
     d = Path(manifest["router"]).parent
-    lines = [f"secured fleet configs in {d}/ (copy each host only its own file"
-             f"{' and tls/ca.pem' if p.tls else ''}; credentials.txt stays on the router):",
+    tls = " and tls/ca.pem" if p.tls else ""
+    lines = [(f"secured fleet configs in {d}/ (copy each host only its own file{tls}; "
+              "credentials.txt stays on the router):"),
              f"  router:   agv-fleet router --zenoh-config {d}/router.json5",
              f"  world:    agv-fleet world {scenario} --realtime --zenoh-config {d}/world.json5"]
     for a in agents:
         lines.append(f"  {a + ':':<9} agv-fleet agent --id {a} --zenoh-config {d}/{a}.json5")
-    lines += [f"  record:   agv-fleet record run.mcap --until-end --zenoh-config "
-              f"{d}/recorder.json5",
-              f"  operator: agv-fleet inject blackout --agents {agents[0]} --zenoh-config "
-              f"{d}/operator.json5"]
+    lines += [(f"  record:   agv-fleet record run.mcap --until-end --zenoh-config "
+               f"{d}/recorder.json5"),
+              (f"  operator: agv-fleet inject blackout --agents {agents[0]} --zenoh-config "
+               f"{d}/operator.json5")]
     if p.ns != DEFAULT_NS:
         lines.append(f"  (add --ns {p.ns} to every command)")
     return "\n".join(lines)
@@ -260,8 +266,9 @@ def add_arguments(parser) -> None:
                         help=f"router address the clients connect to (default {DEFAULT_ROUTER})")
     parser.add_argument("--listen", default="", metavar="HOST:PORT",
                         help="router listen address (default 0.0.0.0 and --router's port)")
-    parser.add_argument("--tls", action="store_true",
-                        help="TLS links: generate a CA and a router certificate (openssl)")
+    parser.add_argument("--tls", action=argparse.BooleanOptionalAction, default=True,
+                        help="TLS links with a generated CA and router certificate (openssl; "
+                             "default); --no-tls: user/password over plain TCP")
     parser.add_argument("--install-dir", default="", metavar="PATH",
                         help="directory the files will have on the hosts (paths in configs)")
 
