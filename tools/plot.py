@@ -17,7 +17,7 @@ MODE_STYLE = {"yielding": ("s", "orange"), "retreating": ("v", "purple")}
 
 def plot_run(builder, path: Path, title: str | None = None) -> None:
     """Draw one run from a SummaryBuilder (live run or a log: the same data)."""
-    fig, ax = plt.subplots(figsize=(7, 7), dpi=110)
+    fig, ax = plt.subplots(figsize=(8.2, 7), dpi=110)
     b = builder.bounds
     if b is not None:
         ax.add_patch(Rectangle((b.xmin, b.ymin), b.xmax - b.xmin, b.ymax - b.ymin,
@@ -60,7 +60,8 @@ def plot_run(builder, path: Path, title: str | None = None) -> None:
     ax.grid(True, alpha=0.3)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.legend(loc="upper right", fontsize=8)
+    # outside the axes: inside, it hides starts and goals near the corners
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
