@@ -157,6 +157,21 @@ def router_config(password: str, p: SecureParams, agents: tuple[str, ...], files
     return conf
 
 
+def dumps(obj, depth: int = 0) -> str:
+    """JSON (valid JSON5) with short lists of scalars kept on one line, for reading."""
+    pad = "  " * depth
+    if isinstance(obj, dict) and obj:
+        items = [f"{pad}  {json.dumps(k)}: {dumps(v, depth + 1)}" for k, v in obj.items()]
+        return "{\n" + ",\n".join(items) + f"\n{pad}}}"
+    if isinstance(obj, list) and obj:
+        flat = json.dumps(obj)
+        if not any(isinstance(x, (dict, list)) for x in obj) and len(flat) + len(pad) < 90:
+            return flat
+        items = [f"{pad}  {dumps(v, depth + 1)}" for v in obj]
+        return "[\n" + ",\n".join(items) + f"\n{pad}]"
+    return json.dumps(obj)
+
+
 def _write_secret(path: Path, text: str) -> None:
     """Create the file readable by its owner only, before any secret is in it."""
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
@@ -231,7 +246,7 @@ def generate(agents: tuple[str, ...], out: Path, p: SecureParams = SecureParams(
                 else client_config(n, passwords[n], p, files))
         path = out / f"{n}.json5"
         _write_secret(path, f"// agv-fleet secure: {n} (generated; holds a secret)\n"
-                            + json.dumps(conf, indent=2) + "\n")
+                            + dumps(conf) + "\n")
         manifest[n] = str(path)
     return manifest
 

@@ -9,18 +9,18 @@ and counted by the agent that receives them.
 """
 import json
 import queue
-import threading
 import time
+from pathlib import Path
 
 import msgpack
 import pytest
 import zenoh
-
-from agv_agent import protocol
-from agv_agent.protocol import VERSION_KEY, Keys
 from agv_tools.launcher import free_port
 from agv_tools.secure import SecureParams, generate
 from fleet import Bus, cli, processes
+
+from agv_agent import protocol
+from agv_agent.protocol import VERSION_KEY, Keys
 
 pytestmark = pytest.mark.integration
 
@@ -70,7 +70,7 @@ def secure(tmp_path_factory):
 
 def _config(name, manifest, **changes):
     """A process's generated config, optionally altered (e.g. credentials removed)."""
-    conf = json.loads(open(manifest[name]).read().split("\n", 1)[1])
+    conf = json.loads(Path(manifest[name]).read_text().split("\n", 1)[1])
     conf["connect"]["timeout_ms"] = 5000          # tests fail fast instead of retrying forever
     conf["connect"]["exit_on_failure"] = True
     for path, value in changes.items():
