@@ -17,7 +17,7 @@ import pytest
 import zenoh
 from agv_tools.launcher import free_port
 from agv_tools.secure import SecureParams, generate
-from fleet import Bus, cli, processes
+from fleet import Bus, cli, processes, run
 
 from agv_agent import protocol
 from agv_agent.protocol import VERSION_KEY, Keys
@@ -177,6 +177,11 @@ def test_secured_fleet_run_succeeds(secure, tmp_path):
         bus = Bus(rec)
         bus.wait_for(lambda b: set(AGENTS) | {"world"} <= b.alive, 120, "the fleet to come up")
         token = rec.liveliness().declare_token(K.alive("recorder"))
+        bus.wait_for(lambda b: b.events("start"), 60, "the run to start")
+        # the operator's credentials inject a fault; the world confirms it (fault_start)
+        inject = run("inject", "loss", "--probability", "0.1", "--duration", "0.5",
+                     "--zenoh-config", m["operator"], timeout=60)
+        assert inject.returncode == 0, inject.stderr
         end = bus.wait_for(lambda b: b.events("run_end"), 240, "the run to end")[0]
         finals = bus.wait_for(lambda b: len({m["id"] for _, m in b.of_type("stats")
                                              if m.get("final")}) == len(AGENTS) and
@@ -187,6 +192,7 @@ def test_secured_fleet_run_succeeds(secure, tmp_path):
     assert end["detail"]["reason"] == "all_arrived", end
     assert {e["a"] for e in bus.events("arrived")} == set(AGENTS)
     assert not bus.events("collision")
+    assert [e["detail"]["kind"] for e in bus.events("fault_start")] == ["loss"]
     for f in finals:      # the honest fleet trips no alarm
         assert f["counters"]["implausible_state"] == 0, f
         assert f["counters"].get("dropped_state", 0) == 0, f
