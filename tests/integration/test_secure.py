@@ -9,6 +9,7 @@ and counted by the agent that receives them.
 """
 import json
 import queue
+import shutil
 import time
 from pathlib import Path
 
@@ -53,8 +54,10 @@ def secure(tmp_path_factory):
     """Generated credentials/configs and a running router that enforces them."""
     d = tmp_path_factory.mktemp("secure")
     port = free_port()
+    # TLS wherever openssl exists (the default); otherwise the same ACL over plain TCP
     manifest = generate(AGENTS, d / "conf", SecureParams(router=f"127.0.0.1:{port}",
-                                                         listen=f"127.0.0.1:{port}"))
+                                                         listen=f"127.0.0.1:{port}",
+                                                         tls=shutil.which("openssl") is not None))
     router = cli("router", "--zenoh-config", manifest["router"])
     with processes(router, logdir=d / "router-logs") as (proc,):
         deadline = time.monotonic() + 60   # up once an authenticated client gets a session
