@@ -32,7 +32,10 @@ class CameraParams:
     range_min: float = 0.1           # nearer returns read 0 [m]
     mount_height: float = 0.3        # optical centre above the floor [m]
     pitch_deg: float = 10.0          # tilt of the optical axis below the horizon [deg]
-    rate_hz: float = 10.0            # frames per second (the control rate)
+    # 5 Hz, half the control rate: the map is of static things and moves 16 cm between frames
+    # at v_max, while each frame costs an agent ~4 ms (ray insertion); with frames staggered
+    # across AGVs this is what keeps 16 AGVs real-time on 2 cores (README, bench fleet)
+    rate_hz: float = 5.0             # frames per second
     depth_noise: float = 0.0025      # k in sigma = k * d^2 [1/m]: stereo-like error growth
     quantisation_mm: int = 1         # depth step of the uint16 image [mm]
     dropout: float = 0.01            # probability that a pixel has no return (reads 0)

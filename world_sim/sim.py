@@ -51,6 +51,7 @@ class WorldSim:
         self.faults = FaultSchedule(list(sc.faults))
         # one independent stream per purpose and agent, all from the scenario seed
         self._rng = {}
+        self._index = {a.id: i for i, a in enumerate(sc.agents)}
         for i, a in enumerate(sc.agents):
             self.bodies[a.id] = Body(a.id, a.robot, *a.start)
             for j, purpose in enumerate(("motion", "camera", "fix")):
@@ -161,7 +162,8 @@ class WorldSim:
         if a.kinds["mapping"] == "camera":
             cam = a.sections["camera"]
             every = max(1, int(round(self.scenario.control_hz / cam.rate_hz)))
-            if self.tick % every == 0:
+            # frames staggered across AGVs, so the fleet's mapping load is the same every tick
+            if (self.tick + self._index[agent_id]) % every == 0:
                 out.update(self._render(agent_id, cam))
         return out
 

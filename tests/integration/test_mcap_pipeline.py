@@ -64,7 +64,9 @@ def test_a_run_log_holds_every_message_the_fleet_published(pillar_run):
     # the world publishes truth and links for ticks 0..N and one sense per agent per tick
     assert counts[K.truth] == counts[K.links] == ticks + 1
     assert counts[K.sense("agv1")] == ticks
-    assert all("depth" in msg for m, msg in msgs if m.msg_type == "sense")
+    # the camera runs at half the control rate (CameraParams.rate_hz 5 of 10 Hz)
+    with_depth = sum("depth" in msg for m, msg in msgs if m.msg_type == "sense")
+    assert ticks // 2 <= with_depth <= ticks // 2 + 1
     # the agent answers every tick it got: one state and one cmd per cycle (+ hellos)
     states = [msg for m, msg in msgs if m.key == K.state("agv1") and not msg.get("hello")]
     assert len(states) == cycles == ticks
