@@ -128,11 +128,14 @@ class DwaPlanner:
         if self.nav is not None:
             self.nav.update(ctx.field, goal, ctx.t)
             aim = self.nav.carrot(ctx.pose)
+        if relaxed:
+            cap = min(cap, self.p.recovery_speed)
         plan, found = self.core.evaluate(ctx, cap, relaxed, aim)
         if not found and not relaxed and self.blocked_s + ctx.dt >= self.p.recovery_after_s:
             # blocked for a while: relax now rather than brake once more
             self.recover_until = ctx.t + self.p.recovery_duration_s
-            plan, found = self.core.evaluate(ctx, cap, True, aim)
+            relaxed = True
+            plan, found = self.core.evaluate(ctx, min(cap, self.p.recovery_speed), True, aim)
         if found:
             self.blocked_s = 0.0
         else:

@@ -141,7 +141,7 @@ class ReachRegionCritic(Critic):
     When no sample keeps clear of a neighbour (already too close, e.g. both pushed together),
     only the samples with the least penetration (the best worst-case separation, within 2 cm)
     stay legal, so the constraint steers apart instead of freezing the AGV.
-    While recovering the region shrinks to the neighbour's current footprint.
+    While recovering the region shrinks to where the neighbour goes at its current (v, w).
     """
 
     name = "agv_reach"
@@ -171,8 +171,11 @@ class ReachRegionCritic(Critic):
             if goes_first(nb.priority, nb.id, ctx.priority, ctx.agent_id):
                 need += self.yield_margin     # give way: keep farther from those who go first
             if cand.relaxed:
-                region = ReachRegion(region.x, region.y, region.theta, 0.0, 0.0, 0.0)
-                need = self.robot.radius + nb.radius
+                # recovering: the neighbour as it moves now (no acceleration), both footprints
+                # plus the margin; it is the sampled region that relaxes, never the margin
+                region = ReachRegion(region.x, region.y, region.theta, abs(nb.v),
+                                     min(0.0, nb.w), max(0.0, nb.w), disc=nb.v < 0.0)
+                need = self.robot.radius + nb.radius + self.margin
             # cheap reject: points farther than the largest region radius + need are safe
             reach = region.v_reach * (tau[-1] + nb.age_s) + need
             near = (np.abs(px - region.x) < reach) & (np.abs(py - region.y) < reach)

@@ -40,6 +40,7 @@ class PlannerParams:
     recovery_after_s: float = 2.0    # braking this long without a sample -> recovery mode [s]
     recovery_duration_s: float = 2.0 # relaxed constraints during recovery [s]
     recovery_horizon_steps: int = 10 # obstacle check horizon while recovering
+    recovery_speed: float = 0.3      # speed cap while recovering [m/s]
 
     # --- other AGVs (improved planner) ---------------------------------------------------------
     reach_time: float = 1.0          # "next interval" of the neighbour's reachable region [s]
