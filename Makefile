@@ -15,11 +15,12 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 # The LAN tests emulate hosts with network namespaces (iproute2) and inject packet loss with
-# iptables. As root, install what is missing; otherwise those tests skip and say why.
+# iptables; the secured-fleet tests make TLS certificates with openssl. As root, install what
+# is missing; otherwise those tests skip and say why.
 sysdeps:
-	@if [ "$$(id -u)" = 0 ] && ! { command -v iptables && command -v ip; } >/dev/null 2>&1; then \
-		echo "installing iptables and iproute2 for the LAN tests"; \
-		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq iptables iproute2 >/dev/null; \
+	@if [ "$$(id -u)" = 0 ] && ! { command -v iptables && command -v ip && command -v openssl; } >/dev/null 2>&1; then \
+		echo "installing iptables, iproute2 and openssl for the LAN and security tests"; \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq iptables iproute2 openssl >/dev/null; \
 	fi
 
 demo: $(STAMP)

@@ -29,7 +29,6 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-
 import zenoh
 
 from agv_agent import protocol

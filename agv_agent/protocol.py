@@ -134,7 +134,7 @@ class F:
     hi: float | None = None
     n: int | None = None
     cols: int | None = None
-    values: "F | None" = None
+    values: F | None = None
     choices: tuple | None = None
     max_len: int = 100_000
 

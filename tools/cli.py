@@ -122,8 +122,9 @@ def cmd_run(args) -> int:
 
 
 def cmd_world(args) -> int:
-    from agv_agent.transport import config_from_args
     from agv_tools.launcher import install_stop_handlers
+
+    from agv_agent.transport import config_from_args
     from world_sim.node import WorldOptions, run_world
 
     sc = _scenario_or_exit(args.scenario, **_overrides(args))
@@ -136,10 +137,11 @@ def cmd_world(args) -> int:
 
 
 def cmd_agent(args) -> int:
+    from agv_tools.launcher import install_stop_handlers
+
     from agv_agent.node import AgentOptions, run_agent
     from agv_agent.protocol import valid_agent_id
     from agv_agent.transport import config_from_args
-    from agv_tools.launcher import install_stop_handlers
 
     if not valid_agent_id(args.id):
         print(f"error: --id {args.id!r}: letters, digits, '-' and '_' only", file=sys.stderr)

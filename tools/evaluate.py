@@ -109,9 +109,9 @@ def jobs_for(args, out: Path) -> list[Job]:
                                 map=args.map_kind))
         if args.suite == "dropout":
             for sc in PAPER:
-                from world_sim.scenario import builtin_path
-
                 import tomllib
+
+                from world_sim.scenario import builtin_path
 
                 data = with_dropouts(tomllib.loads(builtin_path(sc).read_text()), args.seed)
                 path = folder / f"{sc}+dropout.toml"
@@ -123,6 +123,7 @@ def jobs_for(args, out: Path) -> list[Job]:
 
 def run_job(job: Job, out: Path, index: int) -> dict:
     from agv_tools.launcher import RunOptions, run_fleet
+
     from world_sim.scenario import load_scenario
 
     sc = load_scenario(job.scenario).with_overrides(

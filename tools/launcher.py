@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import zenoh
+from agv_tools.summary import SummaryBuilder
 
 from agv_agent import protocol
 from agv_agent.protocol import DropCounter, Keys
 from agv_agent.transport import zenoh_config
-from agv_tools.summary import SummaryBuilder
 from world_sim.scenario import Scenario
 
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130

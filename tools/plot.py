@@ -1,16 +1,15 @@
 """trajectories.png: obstacles, paths, starts, goals, collisions and the modes AGVs were in."""
 from __future__ import annotations
 
-
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")            # headless: files only, never a window
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.patches import Circle, Polygon, Rectangle  # noqa: E402
+import matplotlib.pyplot as plt
+from matplotlib.patches import Circle, Polygon, Rectangle
 
-from world_sim.geometry import Box, Cylinder  # noqa: E402
+from world_sim.geometry import Box, Cylinder
 
 MODE_STYLE = {"yielding": ("s", "orange"), "retreating": ("v", "purple")}
 

@@ -101,7 +101,7 @@ class Scenario:
         raise KeyError(agent_id)
 
     def with_overrides(self, seed: int | None = None, radio: str | None = None,
-                       **kinds: str | None) -> "Scenario":
+                       **kinds: str | None) -> Scenario:
         """CLI overrides (`--seed`, `--radio`, `--planner`, `--tracker`, `--map`) for all."""
         agents = []
         for a in self.agents:

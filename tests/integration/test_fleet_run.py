@@ -5,7 +5,6 @@ import subprocess
 import time
 
 import pytest
-
 from agv_tools.summary import without_timing
 from fleet import alive, children_of, cli, run, run_fleet
 

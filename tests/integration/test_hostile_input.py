@@ -2,11 +2,11 @@
 count what they dropped, and still complete the run."""
 import numpy as np
 import pytest
+from agv_tools.launcher import free_port
+from fleet import bus_session, cli, processes
 
 from agv_agent import protocol
 from agv_agent.protocol import VERSION_KEY, Keys
-from agv_tools.launcher import free_port
-from fleet import bus_session, cli, processes
 
 pytestmark = pytest.mark.integration
 N = 50            # malformed payloads per key

@@ -2,7 +2,6 @@
 processes: the single-lane corridor and crossroad end with success and no collision, and so
 does the random field of figure 3."""
 import pytest
-
 from fleet import run_fleet
 
 pytestmark = pytest.mark.integration

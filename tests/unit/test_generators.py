@@ -3,9 +3,9 @@ agent which peers are near; the eval table aggregates what it is given."""
 import math
 
 import pytest
+from agv_tools.evaluate import table
 
 from agv_agent.protocol import NEAR_MARGIN
-from agv_tools.evaluate import table
 from world_sim.generate import random_pillars, with_dropouts
 from world_sim.scenario import parse_scenario
 from world_sim.sim import WorldSim

@@ -34,6 +34,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> dict:
     from agv_tools.launcher import RunOptions, run_fleet
+
     from world_sim.scenario import load_scenario
     from world_sim.warehouse import warehouse
 

@@ -17,8 +17,8 @@ def add_arguments(parser) -> None:
 
 def run(args) -> dict:
     import numpy as np
-
     from agv_tools.launcher import RunOptions, run_fleet
+
     from world_sim.scenario import load_scenario
 
     sc = load_scenario(args.scenario).with_overrides(planner=args.planner, mapping=args.map_kind,
