@@ -25,6 +25,11 @@ from world_sim.scenario import obstacles_from_tables
 PRIOR_RESOLUTION = 0.05          # m; the prior map's grid
 
 
+def percentile(xs, q: float) -> float:
+    """np.percentile of a possibly empty sequence (0 when empty: no cycles yet)."""
+    return float(np.percentile(xs, q)) if len(xs) else 0.0
+
+
 @dataclass
 class StepOutput:
     v: float
@@ -170,10 +175,7 @@ class AgentBrain:
     def stats(self) -> dict:
         """Flat counters for the `stats` message."""
         c = self.counters
-
-        def pct(xs, q):
-            return float(np.percentile(xs, q)) if xs else 0.0
-
+        pct = percentile
         return {
             "cycles": c.cycles, "plan_ms_p50": pct(c.plan_ms, 50), "plan_ms_p99": pct(c.plan_ms, 99),
             "cycle_ms_p50": pct(c.cycle_ms, 50), "cycle_ms_p99": pct(c.cycle_ms, 99),

@@ -28,11 +28,10 @@ import time
 from collections import deque
 from dataclasses import dataclass
 
-import numpy as np
 import zenoh
 
 from agv_agent import protocol
-from agv_agent.brain import AgentBrain
+from agv_agent.brain import AgentBrain, percentile
 from agv_agent.link import LinkLayer
 from agv_agent.protocol import DropCounter, Keys
 
@@ -330,9 +329,7 @@ class AgentNode:
 
 
     def _runtime_counters(self) -> dict:
-        def pct(xs, q):
-            return float(np.percentile(xs, q)) if xs else 0.0
-
+        pct = percentile
         with self._count_lock:
             msgs_in = self.msgs_in
         return {
