@@ -136,8 +136,9 @@ class ObstacleCritic(Critic):
         x0, y0, th0 = (float(a) for a in ctx.pose)
         here = float(field_lookup(ctx.field, np.array([x0]), np.array([y0]))[0]) - inflate
         # inside the margin already (pushed in, or map noise): allow what does not go deeper,
-        # so the AGV can leave; real contact (margin used up) stays illegal
-        self.limit = min(0.0, max(here - 0.01, -self.margin))
+        # so the AGV can leave; real contact (margin used up) stays illegal. The slack is tiny:
+        # it is granted anew every cycle, so a larger one lets the AGV sink in step by step
+        self.limit = min(0.0, max(here - 0.002, -self.margin))
         self.per_step = field_lookup(ctx.field, cand.traj[:, :, 0], cand.traj[:, :, 1]) - inflate
         self.clear = self.per_step.min(axis=1)
         if self.mode == "clearance":

@@ -25,8 +25,10 @@ class NavigationFunction:
     """Cost-to-go grid towards one goal, rebuilt when the goal moves or the map is refreshed."""
 
     def __init__(self, radius: float, resolution: float = 0.1, refresh_s: float = 2.0,
-                 lookahead: float = 3.0):
+                 lookahead: float = 3.0, clearance: float = 0.0):
         self.radius = radius
+        self.clearance = clearance      # wanted gap beyond the radius along the path [m]
+        self.grids: dict[float, np.ndarray] = {}
         self.res = resolution
         self.refresh_s = refresh_s
         self.lookahead = lookahead
@@ -45,6 +47,17 @@ class NavigationFunction:
         self.build(field, goal)
 
     def build(self, field: DistanceField, goal) -> None:
+        """Drop the old grids; the first `carrot` builds the one it needs."""
+        self.field, self.grids = field, {}
+        self.origin = field.origin
+        self.cost = self.grid(self.radius + self.clearance)
+
+    def grid(self, need: float) -> np.ndarray:
+        if need not in self.grids:
+            self.grids[need] = self.dijkstra(self.field, self.goal, need)
+        return self.grids[need]
+
+    def dijkstra(self, field: DistanceField, goal, need: float) -> np.ndarray:
         h0, w0 = field.dist.shape
         ext_x, ext_y = w0 * field.resolution, h0 * field.resolution
         self.origin = field.origin
@@ -53,12 +66,12 @@ class NavigationFunction:
         ys = self.origin[1] + (np.arange(ny) + 0.5) * self.res
         gx, gy = np.meshgrid(xs, ys)
         clear = field_lookup(field, gx, gy)
-        free = clear > self.radius
+        free = clear > need
         gr, gc = self.cell(goal)
         gr, gc = min(max(gr, 0), ny - 1), min(max(gc, 0), nx - 1)
         free[gr, gc] = True
         # edge weight: length, plus a mild push away from walls so the path keeps to the middle
-        penalty = 1.0 + 2.0 * np.clip(0.4 - (clear - self.radius), 0.0, 0.4)
+        penalty = 1.0 + 2.0 * np.clip(0.4 - (clear - need), 0.0, 0.4)
         idx = np.arange(ny * nx).reshape(ny, nx)
         rows, cols, vals = [], [], []
         for dr, dc in _NEIGHBOURS:
@@ -72,8 +85,7 @@ class NavigationFunction:
             vals.append(wgt[a])
         g = csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                        shape=(ny * nx, ny * nx))
-        self.cost = dijkstra(g, directed=True, indices=int(idx[gr, gc])).reshape(ny, nx)
-        self.field = field
+        return dijkstra(g, directed=True, indices=int(idx[gr, gc])).reshape(ny, nx)
 
     def cell(self, p):
         return (int(math.floor((p[1] - self.origin[1]) / self.res)),
@@ -83,29 +95,48 @@ class NavigationFunction:
         return np.array([self.origin[0] + (rc[1] + 0.5) * self.res,
                          self.origin[1] + (rc[0] + 0.5) * self.res])
 
-    def carrot(self, pose) -> np.ndarray | None:
-        """The aim point for `pose`, or None when the goal is unreachable on this map."""
-        if self.cost is None:
-            return None
-        ny, nx = self.cost.shape
+    def start_cell(self, cost, pose):
+        """The pose's cell, or the cheapest finite one within 3 cells; None if none."""
+        ny, nx = cost.shape
         r, c = self.cell(pose)
         if not (0 <= r < ny and 0 <= c < nx):
             return None
-        if not np.isfinite(self.cost[r, c]):       # start cell blocked: nearest finite cell
+        if not np.isfinite(cost[r, c]):            # start cell blocked: nearest finite cell
             r0, r1, c0, c1 = max(r - 3, 0), min(r + 4, ny), max(c - 3, 0), min(c + 4, nx)
-            win = self.cost[r0:r1, c0:c1]
+            win = cost[r0:r1, c0:c1]
             if not np.isfinite(win).any():
                 return None
             k = np.unravel_index(np.argmin(win), win.shape)
             r, c = r0 + int(k[0]), c0 + int(k[1])
+        return r, c
+
+    def carrot(self, pose) -> np.ndarray | None:
+        """The aim point for `pose`, or None when the goal is unreachable on this map.
+
+        The path keeps `clearance` beyond the radius where it can (the local planner keeps its
+        safety margin, so a path grazing obstacles at the bare radius leads it into a corner it
+        cannot follow); where that seals the AGV or the goal off, the bare radius is used."""
+        if self.cost is None:
+            return None
+        need = self.radius + self.clearance
+        cost = self.cost
+        rc = self.start_cell(cost, pose)
+        if rc is None and self.clearance > 0.0:
+            need = self.radius
+            cost = self.grid(need)
+            rc = self.start_cell(cost, pose)
+        if rc is None:
+            return None
+        r, c = rc
+        ny, nx = cost.shape
         path = [(r, c)]
         steps = int(self.lookahead / self.res) + 2
         for _ in range(steps):
-            best, best_cost = None, self.cost[r, c]
+            best, best_cost = None, cost[r, c]
             for dr, dc in _NEIGHBOURS:
                 rr, cc = r + dr, c + dc
-                if 0 <= rr < ny and 0 <= cc < nx and self.cost[rr, cc] < best_cost:
-                    best, best_cost = (rr, cc), self.cost[rr, cc]
+                if 0 <= rr < ny and 0 <= cc < nx and cost[rr, cc] < best_cost:
+                    best, best_cost = (rr, cc), cost[rr, cc]
             if best is None:
                 break
             r, c = best
@@ -122,7 +153,10 @@ class NavigationFunction:
         s = np.linspace(0.0, 1.0, n)[None, :]
         sx = p0[0] + s * (pts[cand, 0:1] - p0[0])
         sy = p0[1] + s * (pts[cand, 1:2] - p0[1])
-        visible = np.all(field_lookup(self.field, sx, sy) > self.radius, axis=1)
+        # from inside the clearance band (close to an obstacle) judge by the clearance here
+        here = float(field_lookup(self.field, p0[0:1], p0[1:2])[0])
+        thr = min(need, max(self.radius, here - 0.01))
+        visible = np.all(field_lookup(self.field, sx, sy) > thr, axis=1)
         if visible.any():
             return pts[cand[np.flatnonzero(visible)[-1]]]
         return pts[min(1, len(pts) - 1)]

@@ -28,6 +28,7 @@ class PlannerParams:
     nav_resolution: float = 0.1      # cost-to-go grid cell [m]
     nav_refresh_s: float = 2.0       # rebuild the cost-to-go at most this often for a new map [s]
     nav_lookahead: float = 3.0       # carrot distance along the path [m]
+    nav_clearance: float = 0.1       # the path keeps this gap beyond the radius where it can [m]
 
     # --- obstacles ----------------------------------------------------------------------------
     safety_margin: float = 0.05      # extra clearance kept from map obstacles [m]
