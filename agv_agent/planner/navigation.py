@@ -153,10 +153,10 @@ class NavigationFunction:
         s = np.linspace(0.0, 1.0, n)[None, :]
         sx = p0[0] + s * (pts[cand, 0:1] - p0[0])
         sy = p0[1] + s * (pts[cand, 1:2] - p0[1])
-        # from inside the clearance band (close to an obstacle) judge by the clearance here
-        here = float(field_lookup(self.field, p0[0:1], p0[1:2])[0])
-        thr = min(need, max(self.radius, here - 0.01))
-        visible = np.all(field_lookup(self.field, sx, sy) > thr, axis=1)
+        # line of sight at the bare radius: the path already keeps the clearance, the carrot
+        # only gives the direction (a carrot very close ahead makes the end-pose heading term
+        # flip for the samples driving past it)
+        visible = np.all(field_lookup(self.field, sx, sy) > self.radius, axis=1)
         if visible.any():
             return pts[cand[np.flatnonzero(visible)[-1]]]
         return pts[min(1, len(pts) - 1)]
