@@ -237,6 +237,69 @@ def test_head_on_in_single_lane_lower_retreats_higher_continues():
         != T.RETREATING
 
 
+def test_lower_agv_steps_out_of_a_blocked_higher_agvs_lane_and_waits_until_it_passed():
+    # the higher AGV stands still facing east; the lower one sits 0.6 m ahead in its lane
+    rules = PriorityRules(PlannerParams(), ROBOT)
+    high = neighbour((0.0, 0.0, 0.0), v=0.0, prio=2, nid="high", goal=(5.0, 0.0))
+    ctx = ctx_at((0.6, 0.05, math.pi), goal=(-5.0, 0.0), agent_id="low", priority=1,
+                 neighbours=[high])
+    dec = rules.decide(ctx)
+    assert dec.mode == T.RETREATING and dec.goal is not None
+    half = 2 * ROBOT.radius + PlannerParams().make_way_gap
+    assert dec.goal[1] > half                           # aside, on the side it already is on
+    # at the spot it waits, also once it is out of the lane, until the higher one is past it
+    ctx.pose = np.array([dec.goal[0], dec.goal[1], math.pi / 2])
+    assert rules.decide(ctx).mode == T.YIELDING
+    ctx.neighbours = [neighbour((dec.goal[0] + 0.8, 0.0, 0.0), v=0.5, prio=2, nid="high")]
+    ctx.t = 3.0
+    assert rules.decide(ctx).mode == T.DRIVING
+    # the higher AGV never makes way for the lower one; a moving higher AGV is no trigger
+    top = PriorityRules(PlannerParams(), ROBOT)
+    assert top.decide(ctx_at((0.0, 0.0, 0.0), goal=(5, 0), agent_id="high", priority=2,
+                             neighbours=[neighbour((0.6, 0.05, math.pi), prio=1, nid="low")])
+                      ).mode == T.DRIVING
+    fresh = PriorityRules(PlannerParams(), ROBOT)
+    moving = neighbour((0.0, 0.0, 0.0), v=0.6, prio=2, nid="high", goal=(5.0, 0.0))
+    assert fresh.decide(ctx_at((1.5, 0.05, math.pi), goal=(-5.0, 0.0), agent_id="low",
+                               priority=1, neighbours=[moving])).mode != T.RETREATING
+
+
+def test_lower_agv_keeps_the_yield_margin_from_a_higher_one():
+    from agv_agent.planner.critics import Candidates
+    from agv_agent.planner.multi_agv import ReachRegionCritic
+    from agv_agent.robot import rollout
+    p = PlannerParams()
+    crit = ReachRegionCritic(ROBOT, p.reach_time, p.agv_margin, p.stale_after_s, p.yield_margin)
+    v, w = np.array([0.5, 0.0]), np.array([0.0, 0.0])    # on at 0.5 m/s, or stay
+    traj = rollout(np.array([0.0, 0.0, 0.0]), v, w, 0.1, 30)
+    cand = Candidates(v, w, traj, 0.1)
+    # a still neighbour 0.5 m beyond the rollout's end at 1 s: clear with agv_margin only,
+    # inside with the extra yield_margin
+    gap = 2 * ROBOT.radius + p.agv_margin + 0.5 * p.yield_margin
+    nb_pose = (0.5 + gap, 0.0, math.pi)
+    for prio, illegal in ((0, False), (2, True)):
+        nb = T.NeighbourState("n", nb_pose, 0.0, 0.0, (0.0, 0.0, 0.0, 0.0), ROBOT.radius,
+                              prio, T.DRIVING, (9.0, 9.0), 0.0)
+        ctx = ctx_at((0.0, 0.0, 0.0), agent_id="me", priority=1, neighbours=[nb])
+        crit.prepare(ctx, cand)
+        assert crit.illegal(ctx, cand)["agv_reach"].tolist() == [illegal, False]
+
+
+def test_path_keeps_clearance_where_it_can_and_falls_back_to_the_radius():
+    from agv_agent.planner.navigation import NavigationFunction
+    # two pillars leave a 0.5 m gap: wide enough for r=0.2 only without the extra clearance
+    fld = field_of([Cylinder((2.0, 0.75), 0.5), Cylinder((2.0, -0.75), 0.5)])
+    strict = NavigationFunction(ROBOT.radius, clearance=0.1)
+    strict.update(fld, (4.0, 0.0), 0.0)
+    c = strict.carrot(np.array([0.0, 0.0, 0.0]))
+    assert c is not None and abs(c[1]) > 0.5            # goes around the pillar pair
+    sealed = field_of([Cylinder((2.0, 0.75), 0.5), Cylinder((2.0, -0.75), 0.5),
+                       Box((2.0, 10.5), (0.4, 20.0)), Box((2.0, -10.5), (0.4, 20.0))])
+    strict.update(sealed, (4.0, 0.0), 10.0)
+    c = strict.carrot(np.array([0.0, 0.0, 0.0]))
+    assert c is not None and abs(c[1]) < 0.2            # only the narrow gap is left: take it
+
+
 # ---------------------------------------------------------------- goal, brake
 def drive_alone(planner, pose, goal, field=EMPTY, seconds=30.0, dt=0.1):
     x, y, th = pose
