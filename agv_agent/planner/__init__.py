@@ -32,10 +32,30 @@ Deviations from the paper, and why:
   v_max cos(heading error).
 - No admissible sample: brake within eq 10 (turning in place towards the goal once stopped);
   after `recovery_after_s` the constraints relax for `recovery_duration_s` (obstacles checked over
-  a short horizon, neighbours as their current footprint only).
+  a short horizon; a neighbour's region is where it goes at its current (v, w), no acceleration,
+  still inflated by both radii + agv_margin; speed capped at `recovery_speed`). Recovering with
+  bare footprints let two boxed-in AGVs drive into each other.
+- Inside a margin already (pushed in, map noise), a sample may stay as deep but not go deeper
+  (2 mm slack; the least-bad AGV rule keeps 5 mm): the slack is granted again every cycle, so a
+  larger one lets an AGV sink into the margin centimetre by centimetre.
 - Priority conflicts are detected geometrically (see `priority.py`): crossing = heading rays
   cross ahead of both in free map space with similar arrival times; single-lane head-on = facing
   each other with a map cross-section between them narrower than both AGVs side by side.
+- Not in the paper, needed for crowds (random fields with 4-8 AGVs crossing at the centre):
+  (c) make way: a lower-priority AGV standing in the lane just ahead of a slow (blocked)
+  higher-priority one (within `make_way_range`, lane half-width r1 + r2 + `make_way_gap`) drives
+  to the nearest free spot beside that lane and waits there until the higher one has passed it
+  (or `make_way_timeout_s`). The paper's rules are pairwise and stop the lower AGV where it is;
+  in a cluster of three or more at the centre the stopped ones sealed each other in (each higher
+  AGV boxed in by lower ones waiting in its way). The order is total, so the highest AGV of a
+  cluster never makes way and the others clear its lane: no cycle.
+  Asymmetric gap: a lower-priority AGV keeps an extra `yield_margin` from a higher one's
+  reachable region (the higher one keeps `agv_margin` only), so clusters leave room for the
+  AGV that goes first and a higher AGV approaching pushes the lower one aside (its least-bad
+  samples are those moving out of the way).
+- The cost-to-go keeps `nav_clearance` beyond the radius where it can, else the bare radius:
+  a path grazing pillars at the bare radius led the DWA (which keeps `safety_margin`) into
+  corners where every sample towards the carrot was illegal and it stood still.
 """
 from agv_agent.planner.dwa import BaselinePlanner, DwaCore, ImprovedPlanner, make_planner
 from agv_agent.planner.params import PlannerParams

@@ -159,7 +159,7 @@ class ObstacleCritic(Critic):
         if discs is not None and len(discs):
             now = float(np.min(np.hypot(discs[:, 0] - x0, discs[:, 1] - y0)
                                - (discs[:, 2] + inflate)))
-            limit = min(limit, max(now - 0.01, -self.margin))
+            limit = min(limit, max(now - 0.002, -self.margin))
         hit = c < limit
         if discs is not None and len(discs):
             px = np.concatenate([cand.traj[:, :, 0], ex], axis=1)

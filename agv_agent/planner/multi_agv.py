@@ -139,7 +139,7 @@ class ReachRegionCritic(Critic):
     Each own pose at time tau_k is compared with the region at tau_k + age (the information is
     already `age` old), so the region grows with staleness and an AGV may still pass behind.
     When no sample keeps clear of a neighbour (already too close, e.g. both pushed together),
-    only the samples with the least penetration (the best worst-case separation, within 2 cm)
+    only the samples with the least penetration (the best worst-case separation, within 5 mm)
     stay legal, so the constraint steers apart instead of freezing the AGV.
     While recovering the region shrinks to where the neighbour goes at its current (v, w).
     """
@@ -154,7 +154,7 @@ class ReachRegionCritic(Critic):
         self.margin = margin
         self.yield_margin = yield_margin
         self.stale_after_s = stale_after_s
-        self.least_bad_tol = 0.02      # [m]
+        self.least_bad_tol = 0.005     # [m]; granted anew each cycle, so kept small
         self.mask = None
 
     def prepare(self, ctx, cand: Candidates):
