@@ -95,28 +95,36 @@ class SummaryBuilder:
         sub = m.get("sub") or {}
         n = min((len(sub.get(i, [])) for i in ids), default=0)
         if n == 0:  # no substeps: use the control-rate pose alone
-            tracks = {i: np.array([m["agents"][i][:3]]) for i in ids}
+            pts = np.array([[m["agents"][i][:2]] for i in ids], dtype=float)
         else:
-            tracks = {i: np.asarray(sub[i][:n], dtype=float) for i in ids}
-        for i in ids:
-            ag, pts = self.agents[i], tracks[i]
-            xy = pts[:, :2]
+            pts = np.array([[p[:2] for p in sub[i][:n]] for i in ids], dtype=float)
+        # pts: (agents, substeps, 2); every query below is one vectorised call per tick
+        radii = np.array([self.agents[i].radius for i in ids])
+        flat_x, flat_y = pts[..., 0].ravel(), pts[..., 1].ravel()
+        flat_r = np.repeat(radii, pts.shape[1])
+        shape = pts.shape[:2]
+        clear = obstacle_gap(self.obstacles, flat_x, flat_y, flat_r).reshape(shape) \
+            if self.obstacles else None
+        wall = self.bounds.gap(flat_x, flat_y, flat_r).reshape(shape) \
+            if self.bounds is not None else None
+        for k, i in enumerate(ids):
+            ag = self.agents[i]
+            xy = pts[k]
             prev = ag.last_xy if ag.last_xy is not None else xy[0]
             seg = np.diff(np.vstack([prev, xy]), axis=0)
             ag.path_length += float(np.hypot(seg[:, 0], seg[:, 1]).sum())
             ag.last_xy = tuple(xy[-1])
-            if self.obstacles:
-                gap = obstacle_gap(self.obstacles, xy[:, 0], xy[:, 1], ag.radius)
-                ag.min_clearance = min(ag.min_clearance, float(np.min(gap)))
-            if self.bounds is not None:
-                ag.min_wall = min(ag.min_wall, float(np.min(
-                    self.bounds.gap(xy[:, 0], xy[:, 1], ag.radius))))
+            if clear is not None:
+                ag.min_clearance = min(ag.min_clearance, float(clear[k].min()))
+            if wall is not None:
+                ag.min_wall = min(ag.min_wall, float(wall[k].min()))
             ag.xy.append(tuple(m["agents"][i][:2]))
-        for a_i, a in enumerate(ids):
-            for b in ids[a_i + 1:]:
-                d = np.hypot(*(tracks[a][:, :2] - tracks[b][:, :2]).T)
-                gap = float(np.min(d)) - self.agents[a].radius - self.agents[b].radius
-                self.min_sep = min(self.min_sep, gap)
+        if len(ids) > 1:
+            d = np.hypot(pts[:, None, :, 0] - pts[None, :, :, 0],
+                         pts[:, None, :, 1] - pts[None, :, :, 1]).min(axis=2)
+            gap = d - radii[:, None] - radii[None, :]
+            upper = np.triu_indices(len(ids), k=1)
+            self.min_sep = min(self.min_sep, float(gap[upper].min()))
 
     def _on_state(self, s: dict) -> None:
         ag = self.agents.get(s["id"])

@@ -89,17 +89,29 @@ class Contact:
 
 
 def contacts(bodies: list[Body], obstacles, bounds: Bounds) -> list[Contact]:
-    """Every new overlap (gap < 0) among bodies, obstacles and walls at this instant."""
+    """Every overlap (gap < 0) among bodies, obstacles and walls at this instant.
+
+    Vectorised over the bodies: each obstacle's gap function runs once on all positions, and
+    AGV pairs come from one broadcast distance matrix (this runs at every physics substep).
+    """
+    if not bodies:
+        return []
+    xy = np.array([(b.x, b.y) for b in bodies])
+    r = np.array([b.robot.radius for b in bodies])
     found = []
-    for i, a in enumerate(bodies):
-        r = a.robot.radius
-        if bounds.gap(a.x, a.y, r) < 0:
+    wall = bounds.gap(xy[:, 0], xy[:, 1], r) < 0
+    hit = np.zeros(len(bodies), dtype=bool)
+    for o in obstacles:
+        hit |= o.gap(xy[:, 0], xy[:, 1], r) < 0
+    d = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
+    overlap = np.triu(d < r[:, None] + r[None, :], k=1)
+    pairs = {i: np.flatnonzero(overlap[i]) for i in np.flatnonzero(overlap.any(axis=1))}
+    for i, a in enumerate(bodies):    # the same order as before: wall, obstacle, then pairs
+        if wall[i]:
             found.append(Contact(a.id, "wall", a.x, a.y))
-        for o in obstacles:
-            if o.gap(a.x, a.y, r) < 0:
-                found.append(Contact(a.id, "obstacle", a.x, a.y))
-                break
-        for b in bodies[i + 1:]:
-            if math.hypot(a.x - b.x, a.y - b.y) < r + b.robot.radius:
-                found.append(Contact(a.id, b.id, 0.5 * (a.x + b.x), 0.5 * (a.y + b.y)))
+        if hit[i]:
+            found.append(Contact(a.id, "obstacle", a.x, a.y))
+        for j in pairs.get(i, ()):
+            b = bodies[j]
+            found.append(Contact(a.id, b.id, 0.5 * (a.x + b.x), 0.5 * (a.y + b.y)))
     return found
