@@ -99,7 +99,8 @@ class DwaPlanner:
         self.recover_until = -math.inf  # sim time until which constraints are relaxed
         self.stalls = 0                 # cycles without a sample (for the report)
         self.nav = NavigationFunction(robot.radius, params.nav_resolution, params.nav_refresh_s,
-                                      params.nav_lookahead, params.nav_clearance) if params.heading_aim == "path" \
+                                      params.nav_lookahead, params.nav_clearance,
+                                      params.safety_margin) if params.heading_aim == "path" \
             else None
 
     def approach_cap(self, ctx: T.PlanContext, goal) -> float:

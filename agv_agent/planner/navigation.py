@@ -25,8 +25,9 @@ class NavigationFunction:
     """Cost-to-go grid towards one goal, rebuilt when the goal moves or the map is refreshed."""
 
     def __init__(self, radius: float, resolution: float = 0.1, refresh_s: float = 2.0,
-                 lookahead: float = 3.0, clearance: float = 0.0):
+                 lookahead: float = 3.0, clearance: float = 0.0, sight_margin: float = 0.0):
         self.radius = radius
+        self.sight_margin = sight_margin  # line of sight keeps this gap beyond the radius [m]
         self.clearance = clearance      # wanted gap beyond the radius along the path [m]
         self.grids: dict[float, np.ndarray] = {}
         self.res = resolution
@@ -153,10 +154,13 @@ class NavigationFunction:
         s = np.linspace(0.0, 1.0, n)[None, :]
         sx = p0[0] + s * (pts[cand, 0:1] - p0[0])
         sy = p0[1] + s * (pts[cand, 1:2] - p0[1])
-        # line of sight at the bare radius: the path already keeps the clearance, the carrot
-        # only gives the direction (a carrot very close ahead makes the end-pose heading term
-        # flip for the samples driving past it)
-        visible = np.all(field_lookup(self.field, sx, sy) > self.radius, axis=1)
+        # line of sight with the local planner's margin (it cannot drive a straight line that
+        # grazes a pillar at the bare radius), but never more than the clearance here: from
+        # inside the margin only a carrot very close ahead would be visible, and the end-pose
+        # heading term flips for the samples driving past such a carrot
+        here = float(field_lookup(self.field, p0[0:1], p0[1:2])[0])
+        thr = max(self.radius, min(self.radius + self.sight_margin, here - 0.005))
+        visible = np.all(field_lookup(self.field, sx, sy) > thr, axis=1)
         if visible.any():
             return pts[cand[np.flatnonzero(visible)[-1]]]
         return pts[min(1, len(pts) - 1)]
