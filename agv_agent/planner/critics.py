@@ -135,10 +135,15 @@ class ObstacleCritic(Critic):
         inflate = self.robot.radius + self.margin
         x0, y0, th0 = (float(a) for a in ctx.pose)
         here = float(field_lookup(ctx.field, np.array([x0]), np.array([y0]))[0]) - inflate
-        # inside the margin already (pushed in, or map noise): allow what does not go deeper,
-        # so the AGV can leave; real contact (margin used up) stays illegal. The slack is tiny:
-        # it is granted anew every cycle, so a larger one lets the AGV sink in step by step
-        self.limit = min(0.0, max(here - 0.002, -self.margin))
+        # inside the margin already (pushed in, or map noise): a sample may dip 1 cm deeper
+        # (a tangential pass along a pillar first gets a little closer), but never below half
+        # the margin: the slack is granted anew every cycle, so without the floor the AGV
+        # sinks in step by step. Deeper than the floor (pushed in): only not deeper than now.
+        floor = -0.5 * self.margin
+        if here >= floor:
+            self.limit = min(0.0, max(here - 0.01, floor))
+        else:
+            self.limit = here - 0.002
         self.per_step = field_lookup(ctx.field, cand.traj[:, :, 0], cand.traj[:, :, 1]) - inflate
         self.clear = self.per_step.min(axis=1)
         if self.mode == "clearance":
