@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from agv_agent.planner.critics import Candidates, Critic
-from agv_agent.planner.priority import goes_first
+from agv_agent.planner.priority import PASSIVE, goes_first
 from agv_agent.planner.types import NeighbourState, PlanContext
 from agv_agent.robot import RobotParams
 
@@ -168,7 +168,8 @@ class ReachRegionCritic(Critic):
             if d_s > ctx.sense_range + region.v_reach * nb.age_s:
                 continue
             need = self.robot.radius + nb.radius + self.margin
-            if goes_first(nb.priority, nb.id, ctx.priority, ctx.agent_id):
+            if nb.mode not in PASSIVE and goes_first(nb.priority, nb.id, ctx.priority,
+                                                     ctx.agent_id):
                 need += self.yield_margin     # give way: keep farther from those who go first
             if cand.relaxed:
                 # recovering: the neighbour as it moves now (no acceleration), both footprints
