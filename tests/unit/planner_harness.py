@@ -2,7 +2,9 @@
 
 Perfect unicycle kinematics (eq 8) at dt, the prior map rasterised at 0.05 m, neighbours' states
 passed with a one-cycle delay, collisions from the exact geometry gaps. Not a test by itself;
-`python tests/unit/planner_harness.py` prints the scenario x planner table.
+`python tests/unit/planner_harness.py` prints the scenario x planner table;
+`python tests/unit/planner_harness.py random --n 50 [--agents 4-8] [--seed S] [--planners ...]`
+runs the scenarios of `agv-fleet eval random` (world_sim.generate.random_pillars, same seeds).
 """
 from __future__ import annotations
 
