@@ -35,9 +35,11 @@ Deviations from the paper, and why:
   a short horizon; a neighbour's region is where it goes at its current (v, w), no acceleration,
   still inflated by both radii + agv_margin; speed capped at `recovery_speed`). Recovering with
   bare footprints let two boxed-in AGVs drive into each other.
-- Inside a margin already (pushed in, map noise), a sample may stay as deep but not go deeper
-  (2 mm slack; the least-bad AGV rule keeps 5 mm): the slack is granted again every cycle, so a
-  larger one lets an AGV sink into the margin centimetre by centimetre.
+- Inside the obstacle safety margin already (pushed in, map noise), a sample may dip 1 cm
+  deeper (a tangential pass along a pillar first gets closer) but never below half the margin;
+  deeper than that, only not deeper than now. The slack is granted again every cycle: without
+  the floor an AGV sank into the margin centimetre by centimetre and touched a pillar. The same
+  holds for sensed AGV discs (2 mm) and the least-bad reach-region samples (5 mm).
 - Priority conflicts are detected geometrically (see `priority.py`): crossing = heading rays
   cross ahead of both in free map space with similar arrival times; single-lane head-on = facing
   each other with a map cross-section between them narrower than both AGVs side by side.
@@ -50,7 +52,8 @@ Deviations from the paper, and why:
   AGV boxed in by lower ones waiting in its way). The order is total, so the highest AGV of a
   cluster never makes way and the others clear its lane: no cycle.
   Asymmetric gap: a lower-priority AGV keeps an extra `yield_margin` from a higher one's
-  reachable region (the higher one keeps `agv_margin` only), so clusters leave room for the
+  reachable region (the higher one keeps `agv_margin` only; arrived/stopped AGVs get no extra
+  gap, they go nowhere), so clusters leave room for the
   AGV that goes first and a higher AGV approaching pushes the lower one aside (its least-bad
   samples are those moving out of the way).
 - The cost-to-go keeps `nav_clearance` beyond the radius where it can, else the bare radius:

@@ -8,6 +8,9 @@
     lower-priority AGV turns in place and drives back out of the narrow section to a free spot
     beside the higher one's way (mode "retreating"), waits there ("yielding"), and resumes when
     the higher one has passed it or no narrow section separates them any more.
+(c) Make way (not in the paper, for crowds): we stand in the lane just ahead of a slow
+    (blocked) higher-priority AGV: drive to the nearest free spot beside its lane ("retreating")
+    and wait there ("yielding") until it has passed us, moved away, or the wait timed out.
 Priority: the larger number goes first; ties go to the lexicographically smaller id. The order is
 total, so waits cannot form a cycle; every wait also times out (then the conflict is ignored for
 a cool-down), so nothing waits forever.
