@@ -20,11 +20,19 @@ def random_pillars(seed: int, n_agents: int, size: float = 12.0, n_pillars: int 
     # crosses the centre, where the pillars are
     phase = rng.uniform(0, 2 * math.pi)
     rim = half - 1.0
+    goal_gap = 4.0 * radius + 0.2      # an AGV fits between two arrived ones
     for i in range(n_agents):
         a = phase + 2 * math.pi * i / n_agents + rng.uniform(-0.15, 0.15)
-        b = a + math.pi + rng.uniform(-0.4, 0.4)
+        for _ in range(50):
+            # goals must not overlap (two goals 0.2 m apart made a field nobody can finish);
+            # redrawn only on a clash, so fields without one are as before
+            b = a + math.pi + rng.uniform(-0.4, 0.4)
+            g = (rim * math.cos(b), rim * math.sin(b))
+            if all(math.hypot(g[0] - o["goal"][0], g[1] - o["goal"][1]) >= goal_gap
+                   for o in agents):
+                break
         agents.append({"id": f"agv{i + 1}", "start": [rim * math.cos(a), rim * math.sin(a)],
-                       "goal": [rim * math.cos(b), rim * math.sin(b)], "priority": n_agents - i})
+                       "goal": [g[0], g[1]], "priority": n_agents - i})
     ends = np.array([a["start"] for a in agents] + [a["goal"] for a in agents])
     pillars = []
     tries = 0
@@ -37,7 +45,6 @@ def random_pillars(seed: int, n_agents: int, size: float = 12.0, n_pillars: int 
         if pillars and np.min(np.hypot(*(np.array(pillars) - c).T)) < 1.0 + 2 * radius + 0.4:
             continue
         pillars.append(c)
-    # goals stay distinct from each other's footprint
     return {
         "name": f"random-{n_agents}-{seed}",
         "description": f"seeded random pillar field, {n_agents} AGVs crossing (seed {seed})",
