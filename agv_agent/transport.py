@@ -16,10 +16,17 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--ns", default="agv", help="key prefix of this fleet (default: agv)")
     g.add_argument("--mode", choices=("peer", "client", "router"), default="peer",
                    help="zenoh session mode (default: peer)")
+    add_endpoint_arguments(g)
+
+
+def add_endpoint_arguments(g, listen_default: str | None = None) -> None:
+    """Where a session listens and connects, and its config file (also for the router, which
+    has no namespace and no mode choice)."""
     g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable)")
+    default = f"; default {listen_default}" if listen_default else ""
     g.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
-                   help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")
+                   help=f"endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable{default})")
     g.add_argument("--multicast", action="store_true",
                    help="enable multicast scouting (LAN discovery); off by default")
     g.add_argument("--zenoh-config", metavar="FILE",

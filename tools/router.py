@@ -19,16 +19,9 @@ DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
-                   help=f"endpoint to listen on (repeatable; default {DEFAULT_LISTEN})")
-    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                   help="another router to connect to (repeatable)")
-    p.add_argument("--multicast", action="store_true",
-                   help="also answer multicast scouting on the LAN (off by default)")
-    p.add_argument("--zenoh-config", metavar="FILE",
-                   help="a zenoh JSON5 config file; flags override it")
-    p.add_argument("--cfg", action="append", default=[], metavar="KEY:VALUE",
-                   help="set a zenoh config key to a JSON5 value (repeatable)")
+    from agv_agent.transport import add_endpoint_arguments
+
+    add_endpoint_arguments(p, listen_default=DEFAULT_LISTEN)
 
 
 def router_config(args):
