@@ -243,15 +243,23 @@ class PriorityRules:
                         best, best_cost = t, cost
         return best
 
+    def _wait_over(self, ctx, other: str, since: float, timeout_s: float):
+        """Shared end of every give-way: the other AGV is gone or passive, or we waited long
+        enough (then it gets no priority over us for a cooldown, so waits cannot deadlock).
+        Returns (the other AGV's state or None, whether the wait is over)."""
+        nb = next((n for n in ctx.neighbours if n.id == other), None)
+        if nb is None or nb.mode in PASSIVE:
+            return nb, True
+        if ctx.t - since > timeout_s:
+            self.cooldown[other] = ctx.t + self.p.priority_cooldown_s
+            return nb, True
+        return nb, False
+
     def continue_make_way(self, ctx) -> Decision | None:
         m = self.make_way
         if m is None:
             return None
-        nb = next((n for n in ctx.neighbours if n.id == m.other), None)
-        done = nb is None or nb.mode in PASSIVE
-        if not done and ctx.t - m.since > self.p.make_way_timeout_s:
-            self.cooldown[m.other] = ctx.t + self.p.priority_cooldown_s
-            done = True
+        nb, done = self._wait_over(ctx, m.other, m.since, self.p.make_way_timeout_s)
         if not done:
             along, _ = self.lane_coords(ctx.pose, nb)
             d = math.hypot(nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1])
@@ -273,11 +281,7 @@ class PriorityRules:
         r = self.retreat
         if r is None:
             return None
-        nb = next((n for n in ctx.neighbours if n.id == r.other), None)
-        done = nb is None or nb.mode in PASSIVE
-        if not done and ctx.t - r.since > self.p.yield_timeout_s:
-            self.cooldown[r.other] = ctx.t + self.p.priority_cooldown_s
-            done = True
+        nb, done = self._wait_over(ctx, r.other, r.since, self.p.yield_timeout_s)
         if not done:
             rel = np.array([nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1]])
             passed = float(rel @ r.away) > 0.0 or float(np.hypot(*rel)) > self.p.head_on_range
