@@ -210,13 +210,15 @@ def test_faults_injected_at_runtime_with_agv_fleet_inject(tmp_path):
         while not (out / "endpoint").exists():        # polling a file the launcher writes
             assert fleet.poll() is None and time.monotonic() < deadline, fleet.communicate()
             time.sleep(0.1)
-        # an id the world does not know (here: the world's own token name) is refused
-        bogus = run("inject", "kill_agent", "--agents", "world", "--run", str(out),
-                    "--timeout", "3", timeout=60)
-        assert bogus.returncode == 1 and "did not announce" in bogus.stderr, bogus.stderr
         blackout = run("inject", "blackout", "--agents", "agv2", "--duration", "2",
                        "--run", str(out), "--timeout", "60", timeout=90)
         assert blackout.returncode == 0, blackout.stderr
+        # an id the world does not know (here: the world's own token name) is refused; asked
+        # only now that the world is known to be up, so the short timeout bounds the refusal
+        # and not the world's start-up on a loaded machine
+        bogus = run("inject", "kill_agent", "--agents", "world", "--run", str(out),
+                    "--timeout", "3", timeout=60)
+        assert bogus.returncode == 1 and "did not announce" in bogus.stderr, bogus.stderr
         part = run("inject", "partition", "--group", "agv1", "--group", "agv2,agv3",
                    "--duration", "100", "--run", str(out), timeout=60)
         assert part.returncode == 0, part.stderr
