@@ -35,6 +35,10 @@ Deviations from the paper, and why:
   a short horizon; a neighbour's region is where it goes at its current (v, w), no acceleration,
   still inflated by both radii + agv_margin; speed capped at `recovery_speed`). Recovering with
   bare footprints let two boxed-in AGVs drive into each other.
+- Map clearances are taken half a cell diagonal smaller than the distance field says (the
+  field runs between cell centres, an obstacle may fill its cell to the edge): at 5 cm cells
+  the raw field overestimated a box corner's clearance by 3.4 cm of the 5 cm margin and an AGV
+  touched it (corridor-single-lane seed 4). The margin is kept beyond that bound.
 - Inside the obstacle safety margin already (pushed in, map noise), a sample may dip 1 cm
   deeper (a tangential pass along a pillar first gets closer) but never below half the margin;
   deeper than that, only not deeper than now. The slack is granted again every cycle: without

@@ -15,6 +15,8 @@ from agv_agent.planner.types import PlanContext
 from agv_agent.robot import RobotParams
 from agv_agent.planner.window import admissible
 
+_HALF_DIAG = 0.5 ** 0.5      # half a cell's diagonal, in cells
+
 
 @dataclass
 class Candidates:
@@ -68,6 +70,12 @@ def field_lookup(field, x, y):
     top = d[ra, ca] * (1.0 - fu) + d[ra, cb] * fu
     bot = d[rb, ca] * (1.0 - fu) + d[rb, cb] * fu
     return np.where(inside, top * (1.0 - fv) + bot * fv, 0.0)
+
+
+def map_cell_error(field) -> float:
+    """How much nearer than `field_lookup` says an obstacle surface can be [m]: half a cell
+    diagonal (the field runs between cell centres; an occupied cell may be full to its edge)."""
+    return field.resolution * _HALF_DIAG
 
 
 class HeadingCritic(Critic):
@@ -133,8 +141,14 @@ class ObstacleCritic(Critic):
 
     def prepare(self, ctx, cand):
         inflate = self.robot.radius + self.margin
+        # The field measures to the nearest occupied cell *centre*; the obstacle may fill that
+        # cell's square, so its surface can be up to half a cell diagonal nearer (res/sqrt 2,
+        # 3.5 cm at 5 cm cells). At a box corner the raw field overestimated the clearance by
+        # 3.4 cm, most of the 5 cm margin, and an AGV planning along the margin touched it.
+        # Map obstacles are kept at the margin beyond that bound; sensed AGV discs are exact.
+        map_inflate = inflate + map_cell_error(ctx.field)
         x0, y0, th0 = (float(a) for a in ctx.pose)
-        here = float(field_lookup(ctx.field, np.array([x0]), np.array([y0]))[0]) - inflate
+        here = float(field_lookup(ctx.field, np.array([x0]), np.array([y0]))[0]) - map_inflate
         # inside the margin already (pushed in, or map noise): a sample may dip 1 cm deeper
         # (a tangential pass along a pillar first gets a little closer), but never below half
         # the margin: the slack is granted anew every cycle, so without the floor the AGV
@@ -144,7 +158,8 @@ class ObstacleCritic(Critic):
             self.limit = min(0.0, max(here - 0.01, floor))
         else:
             self.limit = here - 0.002
-        self.per_step = field_lookup(ctx.field, cand.traj[:, :, 0], cand.traj[:, :, 1]) - inflate
+        self.per_step = (field_lookup(ctx.field, cand.traj[:, :, 0], cand.traj[:, :, 1])
+                         - map_inflate)
         self.clear = self.per_step.min(axis=1)
         if self.mode == "clearance":
             self.dist = np.clip(self.clear, 0.0, self.cap)
@@ -158,7 +173,8 @@ class ObstacleCritic(Critic):
         ey = end[:, 1:2] + sign * ext * np.sin(end[:, 2:3])
         s_traj = np.abs(cand.v)[:, None] * cand.dt * np.arange(1, cand.traj.shape[1] + 1)
         s_all = np.concatenate([s_traj, run[:, None] + ext], axis=1)
-        c = np.concatenate([self.per_step, field_lookup(ctx.field, ex, ey) - inflate], axis=1)
+        c = np.concatenate([self.per_step, field_lookup(ctx.field, ex, ey) - map_inflate],
+                           axis=1)
         limit = self.limit
         discs = None if self.extra_discs is None else self.extra_discs(ctx)
         if discs is not None and len(discs):

@@ -9,12 +9,12 @@ import pytest
 from agv_agent.mapping.grid import DistanceField
 from agv_agent.planner import PlannerParams, make_planner
 from agv_agent.planner import types as T
-from agv_agent.planner.critics import Critic
+from agv_agent.planner.critics import Candidates, Critic
 from agv_agent.planner.dwa import DwaCore
 from agv_agent.planner.multi_agv import HideCritic, ReachRegion, hide_value
 from agv_agent.planner.priority import PriorityRules, goes_first
 from agv_agent.planner.window import admissible, dynamic_window, sample_grid
-from agv_agent.robot import RobotParams, unicycle_step
+from agv_agent.robot import RobotParams, rollout, unicycle_step
 from world_sim.geometry import Bounds, Box, Cylinder, rasterize
 
 ROBOT = RobotParams()
@@ -342,3 +342,27 @@ def test_plan_reports_vd_and_scores_on_request():
     assert plan.samples.shape == (plan.n_samples, 2) and plan.trajectory.shape == (30, 3)
     with pytest.raises(ValueError):
         make_planner("nope")
+
+
+def test_obstacle_clearance_is_a_lower_bound_at_a_box_corner():
+    """The distance field runs between cell centres; at a box corner on a cell boundary it
+    overestimated the clearance by ~3.4 cm (most of the 5 cm margin), and an AGV planning along
+    the margin touched the corner (corridor-single-lane seed 4). The critic's clearance must
+    never exceed the true gap minus the margin."""
+    from agv_agent.planner.critics import ObstacleCritic
+    from world_sim.geometry import obstacle_gap
+    box = Box((0.0, 0.0), (2.0, 2.0))                  # corner (1, 1) on a cell boundary
+    fld = field_of([box])
+    params = PlannerParams()
+    crit = ObstacleCritic(params.dist_weight, ROBOT, params.dist_cap, params.safety_margin,
+                          params.recovery_horizon_steps)
+    # samples from a pose beside the corner, sweeping past it in every direction
+    pose = np.array([1.0 + 0.45 / math.sqrt(2), 1.0 + 0.45 / math.sqrt(2), -math.pi / 2])
+    v, w = sample_grid((0.0, 0.5, -1.0, 1.0), 6, 9)
+    traj = rollout(pose, v, w, 0.1, 30)
+    cand = Candidates(v, w, traj, 0.1)
+    crit.prepare(ctx_at(pose, field=fld), cand)
+    truth = obstacle_gap([box], traj[:, :, 0], traj[:, :, 1], ROBOT.radius)
+    near = (truth >= 0.0) & (truth < 0.3)           # outside the box, near it
+    assert near.any()
+    assert np.all(crit.per_step[near] <= truth[near] - params.safety_margin + 1e-3)
