@@ -158,9 +158,15 @@ class NavigationFunction:
         # grazes a pillar at the bare radius), but never more than the clearance here: from
         # inside the margin only a carrot very close ahead would be visible, and the end-pose
         # heading term flips for the samples driving past such a carrot
+        # ... and never more than the path itself keeps up to that point: in a lane narrower
+        # than radius + margin (a 1 m lane for r = 0.4 with a noisy camera wall) the sight
+        # line straight down the lane failed the margin, the carrot fell onto the next path
+        # cell a few cm away, and the heading term, aiming at it, spun the AGV in place
         here = float(field_lookup(self.field, p0[0:1], p0[1:2])[0])
         thr = max(self.radius, min(self.radius + self.sight_margin, here - 0.005))
-        visible = np.all(field_lookup(self.field, sx, sy) > thr, axis=1)
+        along = np.minimum.accumulate(field_lookup(self.field, pts[:, 0], pts[:, 1]))
+        thr = np.maximum(self.radius, np.minimum(thr, along[cand] - 0.005))
+        visible = np.all(field_lookup(self.field, sx, sy) > thr[:, None], axis=1)
         if visible.any():
             return pts[cand[np.flatnonzero(visible)[-1]]]
         return pts[min(1, len(pts) - 1)]

@@ -366,3 +366,19 @@ def test_obstacle_clearance_is_a_lower_bound_at_a_box_corner():
     near = (truth >= 0.0) & (truth < 0.3)           # outside the box, near it
     assert near.any()
     assert np.all(crit.per_step[near] <= truth[near] - params.safety_margin + 1e-3)
+
+
+def test_carrot_runs_down_a_lane_narrower_than_radius_plus_margin():
+    """In a lane whose clearance is below radius + sight margin and uneven (a camera wall
+    thickened by a cell here and there), the sight line straight down the lane failed the
+    margin, the carrot fell onto the next path cell a few cm ahead and the AGV spun in place
+    (crossroad-single-lane seed 4). A sight line no worse than the path itself is visible."""
+    from agv_agent.planner.navigation import NavigationFunction
+    half, bump = 0.46, 0.43                  # lane half-widths for r = 0.4 (walls at +-half)
+    walls = [Box((4.0, half + 1.0), (10.0, 2.0)), Box((4.0, -half - 1.0), (10.0, 2.0)),
+             Box((1.0, bump + 0.5), (0.1, 1.0))]          # a 3 cm bump 0.3 m ahead
+    fld = field_of(walls, Bounds(-2.0, -3.05, 10.0, 3.0))
+    nav = NavigationFunction(0.4, 0.1, 2.0, 3.0, clearance=0.1, sight_margin=0.05)
+    nav.update(fld, (6.0, 0.0), 0.0)
+    c = nav.carrot(np.array([0.7, 0.0, 0.0]))
+    assert c is not None and c[0] > 3.0 and abs(c[1]) < 0.1
