@@ -155,6 +155,7 @@ class ReachRegionCritic(Critic):
         self.yield_margin = yield_margin
         self.stale_after_s = stale_after_s
         self.least_bad_tol = 0.005     # [m]; granted anew each cycle, so kept small
+        self.approach_tol = 0.001      # [m]; inside the margin, how much closer a sample may get
         self.mask = None
 
     def prepare(self, ctx, cand: Candidates):
@@ -190,6 +191,15 @@ class ReachRegionCritic(Critic):
                 # nobody stays clear (we are already too close): keep the least-bad samples,
                 # those that maximise the worst-case separation, rather than none
                 bad |= depth > worst_case_best + self.least_bad_tol
+                # ... and closer than the bare margin, never towards where it is now: the
+                # tolerance above is granted anew each cycle relative to the best sample, so
+                # a blocked AGV crept sideways into a stopped one by ~3 mm/s until they
+                # touched (random-6-36). Turning in place never approaches.
+                gap = d_s - self.robot.radius - nb.radius
+                if gap < self.margin:
+                    sep = np.hypot(cand.traj[:, :, 0] - nb.pose[0],
+                                   cand.traj[:, :, 1] - nb.pose[1]).min(axis=1)
+                    bad |= sep < d_s - self.approach_tol
             else:
                 bad |= depth > 0.0
         self.mask = bad

@@ -382,3 +382,24 @@ def test_carrot_runs_down_a_lane_narrower_than_radius_plus_margin():
     nav.update(fld, (6.0, 0.0), 0.0)
     c = nav.carrot(np.array([0.7, 0.0, 0.0]))
     assert c is not None and c[0] > 3.0 and abs(c[1]) < 0.1
+
+
+def test_too_close_to_a_stopped_agv_no_sample_creeps_towards_it():
+    """Within the margin of a (turning in place) higher AGV, the least-bad tolerance let a
+    lower one creep sideways into it a few mm per cycle until they touched (random-6-36)."""
+    from agv_agent.planner.multi_agv import ReachRegionCritic
+    p = PlannerParams()
+    crit = ReachRegionCritic(ROBOT, p.reach_time, p.agv_margin, p.stale_after_s, p.yield_margin)
+    gap = 0.015
+    # the neighbour turns in place at the origin; we are beside it, heading past it but
+    # slightly towards it (1.2 rad off the bearing to it, as in the run)
+    nb = T.NeighbourState("high", (0.0, 0.0, 1.5), 0.0, 0.3, (0.0, 0.1, 0.0, 0.6),
+                          ROBOT.radius, 6, T.DRIVING, (9.0, 9.0), 0.1)
+    d = 2 * ROBOT.radius + gap
+    bearing_to_nb = math.pi                      # we sit on the +x axis
+    pose = np.array([d, 0.0, bearing_to_nb - 1.2])
+    v, w = np.array([0.012, 0.012, 0.0, 0.0]), np.array([0.0, -0.05, 0.3, -0.3])
+    cand = Candidates(v, w, rollout(pose, v, w, 0.1, 30), 0.1)
+    ctx = ctx_at(pose, agent_id="low", priority=2, neighbours=[nb])
+    crit.prepare(ctx, cand)
+    assert crit.illegal(ctx, cand)["agv_reach"].tolist() == [True, True, False, False]
