@@ -48,6 +48,7 @@ class AgentOptions:
     stats_every_s: float = 1.0          # sim time between stats messages
     unsubscribe_after_s: float = 5.0    # drop a state subscription once not near for this long
     plan_scores: bool = False           # add samples and per-critic scores to `plan`
+    profile: str | None = None          # write a cProfile of the control loop to this file
 
 
 class ConfigError(RuntimeError):
@@ -162,7 +163,15 @@ class AgentNode:
         self._hello(pub_state, peers, config)
         token = session.liveliness().declare_token(k.alive(me))
         try:
-            return self._loop(pub_cmd, pub_state, pub_plan, pub_stats, config)
+            if self.opts.profile is None:
+                return self._loop(pub_cmd, pub_state, pub_plan, pub_stats, config)
+            import cProfile     # only the control thread: the zenoh threads run callbacks
+
+            prof = cProfile.Profile()
+            try:
+                return prof.runcall(self._loop, pub_cmd, pub_state, pub_plan, pub_stats, config)
+            finally:
+                prof.dump_stats(self.opts.profile)
         finally:
             self._publish_stats(pub_stats, final=True)
             token.undeclare()

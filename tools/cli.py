@@ -114,7 +114,8 @@ def cmd_run(args) -> int:
                       realtime=args.realtime, seed=args.seed, planner=args.planner,
                       tracker=args.tracker, map=args.map_kind, radio=args.radio,
                       record=not args.no_record, rerun=args.rerun, quiet=args.quiet,
-                      plan_scores=args.plan_scores)
+                      plan_scores=args.plan_scores, profile=args.profile,
+                      phases=args.phases)
     code, summary = run_fleet(sc, opts, stop)
     if summary is not None and not args.quiet:
         print_table(summary, Path(args.out))
@@ -132,7 +133,7 @@ def cmd_world(args) -> int:
     install_stop_handlers(stop)
     opts = WorldOptions(ns=args.ns, mode="realtime" if args.realtime else "lockstep",
                         start_timeout_s=args.start_timeout, step_timeout_s=args.step_timeout,
-                        require=tuple(args.require))
+                        require=tuple(args.require), phases=args.phases)
     return run_world(sc, config_from_args(args), opts, stop)
 
 
@@ -149,7 +150,8 @@ def cmd_agent(args) -> int:
     stop = threading.Event()
     install_stop_handlers(stop)
     opts = AgentOptions(agent_id=args.id, ns=args.ns, config_timeout_s=args.config_timeout,
-                        world_timeout_s=args.world_timeout, plan_scores=args.plan_scores)
+                        world_timeout_s=args.world_timeout, plan_scores=args.plan_scores,
+                        profile=args.profile)
     return run_agent(opts, config_from_args(args), stop)
 
 
@@ -207,6 +209,11 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                         "(for the viewer; costs about half the fleet's CPU)")
     p.add_argument("--agents", type=int, metavar="N",
                    help="generated scenarios (warehouse): number of AGVs (default 8)")
+    p.add_argument("--phases", choices=("staggered", "aligned"), default=None,
+                   help="with --realtime: the agents' control phases (default staggered)")
+    p.add_argument("--profile", action="store_true",
+                   help="every agent writes a cProfile of its control loop to "
+                        "OUT/profile/ID.prof (read with `python -m pstats`)")
     _add_kind_flags(p)
     p.set_defaults(func=cmd_run)
 
@@ -219,6 +226,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                    help="lockstep: seconds to wait for a silent agent (default 10)")
     p.add_argument("--require", action="append", default=[], metavar="NAME",
                    help="also wait for the liveliness token alive/NAME before starting")
+    p.add_argument("--phases", choices=("staggered", "aligned"), default="staggered",
+                   help="realtime: spread the agents' control cycles over the period "
+                        "(staggered, default) or sense every agent at once (aligned)")
     _add_kind_flags(p)
     add_zenoh_arguments(p)
     p.set_defaults(func=cmd_world)
@@ -231,6 +241,8 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                    help="exit when the world is silent this long (default 15)")
     p.add_argument("--plan-scores", action="store_true",
                    help="add every sample's per-critic scores to the plan messages")
+    p.add_argument("--profile", metavar="FILE",
+                   help="write a cProfile of the control loop to FILE at exit")
     add_zenoh_arguments(p)
     p.set_defaults(func=cmd_agent)
 

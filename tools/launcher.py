@@ -52,6 +52,8 @@ class RunOptions:
     progress: bool = True
     quiet: bool = False
     plan_scores: bool = False
+    profile: bool = False                  # agents write OUT/profile/ID.prof
+    phases: str | None = None              # realtime control phases (world --phases)
     start_timeout_s: float = 120.0         # N Python processes importing numpy on 2 cores
     end_timeout_s: float = 20.0            # after run_end, how long children may take to exit
     wall_timeout_s: float | None = None    # give up on a run that takes longer than this
@@ -106,6 +108,8 @@ class Fleet:
                  "--require", "launcher"]
         if o.realtime:
             world.append("--realtime")
+        if o.phases is not None:
+            world += ["--phases", o.phases]
         for flag, value in (("--seed", o.seed), ("--planner", o.planner),
                             ("--tracker", o.tracker), ("--map", o.map), ("--radio", o.radio)):
             if value is not None:
@@ -119,6 +123,9 @@ class Fleet:
                            "--connect", self.endpoint, "--listen", "tcp/127.0.0.1:0")
         if self.opts.plan_scores:
             argv.append("--plan-scores")
+        if self.opts.profile:
+            (self.opts.out / "profile").mkdir(parents=True, exist_ok=True)
+            argv += ["--profile", str(self.opts.out / "profile" / f"{agent_id}.prof")]
         self._spawn(agent_id, argv)
 
     def kill(self, name: str) -> None:

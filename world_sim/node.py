@@ -9,8 +9,9 @@ Lockstep: tick k's sense goes to every live agent; the world advances only when 
 has answered tick k with its cmd (bounded wait; a silent agent is sent its sense again). Each
 sense carries the agent's row of the link table, restricted to the senders that answered the
 previous tick, so the agent knows exactly which neighbour states to wait for: that is what makes
-two runs of one seed identical. Realtime: the same steps on a wall-clock period; late agents act
-late, as on a LAN.
+two runs of one seed identical. Realtime: physics runs on the wall clock, one substep per 1/physics_hz; each
+agent is sensed at its own phase within the period (staggered, as the unsynchronised clocks of
+real robots are) and its command acts from when it arrives; late agents act late, as on a LAN.
 """
 from __future__ import annotations
 
@@ -36,6 +37,7 @@ class WorldOptions:
     resend_s: float = 1.0                  # lockstep: resend a tick's sense after this
     linger_s: float = 0.3                  # after run_end, let the last messages drain
     require: tuple[str, ...] = ()          # other liveliness names to wait for (e.g. recorder)
+    phases: str = "staggered"              # realtime: agents' control phases, staggered | aligned
 
 
 @dataclass
@@ -154,8 +156,9 @@ class WorldNode:
         return not self.stop.is_set()
 
     def _loop(self) -> str:
-        dt = self.sc.dt
-        next_wall = time.monotonic()
+        return self._loop_lockstep() if self.opts.mode == "lockstep" else self._loop_realtime()
+
+    def _loop_lockstep(self) -> str:
         answered = set()          # agents that answered the previous tick (published a state)
         while True:
             self._apply_liveliness()
@@ -164,11 +167,7 @@ class WorldNode:
             self._publish_tick_outputs(table)
             expected = [i for i in self.ids if i not in self.sim.lost]
             sent = {i: self._send_sense(i, table, answered) for i in expected}
-            if self.opts.mode == "lockstep":
-                answered = self._collect_lockstep(expected, sent)
-            else:
-                next_wall += dt
-                answered = self._collect_realtime(expected, next_wall)
+            answered = self._collect_lockstep(expected, sent)
             if self.stop.is_set():
                 return "interrupted"
             for e in self.sim.step():
@@ -177,6 +176,62 @@ class WorldNode:
             if reason:
                 self._publish_tick_outputs(self.sim.links())
                 return reason
+
+    def _loop_realtime(self) -> str:
+        """Physics on the wall clock, one substep every 1/physics_hz seconds. Agent i is sensed
+        at its phase (a substep of the period) and its newest command is applied from the
+        substep after it arrived: commands act with their real latency. A command that has not
+        answered its sense by the agent's next sense, one period later, is a deadline miss."""
+        h = self.sim.h
+        self.sim.staggered = self.opts.phases == "staggered"
+        by_phase = [[] for _ in range(self.sim.substeps)]
+        for i in self.ids:
+            by_phase[self.sim.phase(i)].append(i)
+        sensed: dict[str, int] = {}      # agent -> tick of the last sense sent
+        wall = time.monotonic()
+        while True:
+            self._apply_liveliness()
+            self._apply_faults()
+            table = self.sim.links()
+            self._publish_tick_outputs(table)
+            for j, group in enumerate(by_phase):
+                if self._sleep_until(wall + j * h):
+                    return "interrupted"
+                self._apply_commands()
+                for i in group:
+                    if i in self.sim.lost:
+                        continue
+                    last = sensed.get(i)
+                    if last is not None and not self._answered(i, last):
+                        self.deadline_misses[i] += 1
+                    self._send_sense(i, table, set())
+                    sensed[i] = self.sim.tick
+                for e in self.sim.substep():
+                    self._publish_event(e)
+            for e in self.sim.end_period():
+                self._publish_event(e)
+            wall += self.sc.dt
+            reason = self.sim.finished()
+            if reason:
+                self._publish_tick_outputs(self.sim.links())
+                return reason
+
+    def _sleep_until(self, when: float) -> bool:
+        """Wait for a wall-clock instant (at once if already past); True when stopped."""
+        left = when - time.monotonic()
+        if left > 0:
+            self.stop.wait(left)
+        return self.stop.is_set()
+
+    def _apply_commands(self) -> None:
+        """Every agent's newest command acts from this substep on."""
+        with self.inbox.cond:
+            for i, (_, v, w) in self.inbox.cmds.items():
+                self.sim.command(i, v, w)
+
+    def _answered(self, agent: str, tick: int) -> bool:
+        with self.inbox.cond:
+            return self.inbox.cmds.get(agent, (-1,))[0] >= tick
 
     def _send_sense(self, agent: str, table: dict, answered: set) -> bytes:
         row = table.get(agent, {})
@@ -215,25 +270,6 @@ class WorldNode:
                 if c is not None and c[0] == tick:
                     self.sim.command(i, c[1], c[2])
                     done.add(i)
-        return done
-
-    def _collect_realtime(self, expected, next_wall) -> set:
-        tick = self.sim.tick
-        while not self.stop.is_set():
-            left = next_wall - time.monotonic()
-            if left <= 0:
-                break
-            self.stop.wait(min(left, 0.05))
-        done = set()
-        with self.inbox.cond:
-            for i in expected:
-                c = self.inbox.cmds.get(i)
-                if c is None:
-                    continue
-                if c[0] < tick:
-                    self.deadline_misses[i] += 1
-                self.sim.command(i, c[1], c[2])
-                done.add(i)
         return done
 
     def _apply_liveliness(self) -> None:

@@ -43,6 +43,8 @@ class WorldSim:
     arrived: dict[str, float] = field(default_factory=dict)
     lost: set = field(default_factory=set)            # agents whose process is gone
     collided_pairs: set = field(default_factory=set)
+    sub: int = 0                 # substeps integrated in the current period
+    staggered: bool = False      # realtime: agents' control phases spread over the period
 
     def __post_init__(self):
         sc = self.scenario
@@ -60,7 +62,7 @@ class WorldSim:
 
     @property
     def t(self) -> float:
-        return self.tick * self.scenario.dt
+        return self.tick * self.scenario.dt + self.sub * self.h
 
     # ------------------------------------------------------------------ inputs
     def command(self, agent_id: str, v: float, w: float) -> None:
@@ -87,26 +89,43 @@ class WorldSim:
     def step(self) -> list[Event]:
         """Integrate one control period; return what happened."""
         events: list[Event] = []
+        while self.sub < self.substeps:
+            events += self.substep()
+        return events + self.end_period()
+
+    def substep(self) -> list[Event]:
+        """Integrate one physics step of the current period (collisions found on the way)."""
+        events: list[Event] = []
         order = [self.bodies[a.id] for a in self.scenario.agents]
         sc = self.scenario
-        for b in order:
-            b.sub = []
-        for _ in range(self.substeps):
+        if self.sub == 0:
             for b in order:
-                step_body(b, self.h, self._rng[("motion", b.id)])
-                b.sub.append((b.x, b.y, b.th))
-            for c in contacts([b for b in order], sc.obstacles, sc.bounds):
-                key = (c.a, c.b)
-                if key in self.collided_pairs:
-                    continue
-                self.collided_pairs.add(key)
-                events.append(Event("collision", self.t + self.h, a=c.a, b=c.b, xy=(c.x, c.y)))
-                self.bodies[c.a].halted = True
-                if c.b in self.bodies:
-                    self.bodies[c.b].halted = True
-        self.tick += 1
+                b.sub = []
         for b in order:
-            a = sc.agent(b.id)
+            step_body(b, self.h, self._rng[("motion", b.id)])
+            b.sub.append((b.x, b.y, b.th))
+        self.sub += 1
+        for c in contacts(order, sc.obstacles, sc.bounds):
+            key = (c.a, c.b)
+            if key in self.collided_pairs:
+                continue
+            self.collided_pairs.add(key)
+            events.append(Event("collision", self.t, a=c.a, b=c.b, xy=(c.x, c.y)))
+            self.bodies[c.a].halted = True
+            if c.b in self.bodies:
+                self.bodies[c.b].halted = True
+        return events
+
+    def end_period(self) -> list[Event]:
+        """Close the period once all its substeps ran: arrivals, fault starts and ends."""
+        if self.sub != self.substeps:
+            raise RuntimeError(f"end_period after {self.sub} of {self.substeps} substeps")
+        events: list[Event] = []
+        sc = self.scenario
+        self.sub = 0
+        self.tick += 1
+        for a in sc.agents:
+            b = self.bodies[a.id]
             if b.id not in self.arrived and math.hypot(
                     b.x - a.goal[0], b.y - a.goal[1]) <= b.robot.goal_tolerance:
                 self.arrived[b.id] = self.t
@@ -117,6 +136,16 @@ class WorldSim:
         for f in ended:
             events.append(Event("fault_end", self.t, detail=fault_detail(f)))
         return events
+
+    def phase(self, agent_id: str) -> int:
+        """The substep at which this agent's control cycle starts, on the wall clock.
+
+        Robots of a real fleet do not sample in step: their control loops run on their own
+        clocks. Spreading the fleet's cycles over the period also spreads its load, so one
+        machine running every agent sees ~N/substeps agents at a time, not N in one burst."""
+        if not self.staggered:
+            return 0
+        return self._index[agent_id] * self.substeps // len(self.bodies)
 
     def begin(self) -> list[Event]:
         """Faults due at t = 0."""

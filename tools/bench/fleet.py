@@ -29,6 +29,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--map", dest="map_kind", choices=("camera", "prior"), default=None,
                         help="default: camera (the scenario default)")
     parser.add_argument("--record", action="store_true", help="also record fleet.mcap")
+    parser.add_argument("--phases", choices=("staggered", "aligned"), default="staggered",
+                        help="realtime control phases (default staggered)")
     parser.add_argument("--seed", type=int, default=0)
 
 
@@ -46,7 +48,8 @@ def run(args) -> dict:
             sc = load_scenario(str(path)).with_overrides(mapping=args.map_kind)
             opts = RunOptions(scenario_arg=str(path), out=Path(tmp) / "run",
                               realtime=args.realtime, map=args.map_kind, record=args.record,
-                              progress=False, quiet=True, start_timeout_s=300.0)
+                              progress=False, quiet=True, start_timeout_s=300.0,
+                              phases=args.phases if args.realtime else None)
             code, s = run_fleet(sc, opts, threading.Event())
         if code != 0 or s is None:
             rows.append({"agents": n, "error": f"run failed (exit {code})"})
@@ -65,6 +68,7 @@ def run(args) -> dict:
 
         rows.append({
             "agents": n, "mode": "realtime" if args.realtime else "lockstep",
+            "phases": args.phases if args.realtime else None,
             "missed_fraction": round(missed, 4),
             "cycle_ms_p50": round(float(np.median(col("cpu_ms_p50"))), 3),
             "cycle_ms_p99": round(float(max(col("cpu_ms_p99"))), 3),
