@@ -167,7 +167,9 @@ class AgentNode:
                 return self._loop(pub_cmd, pub_state, pub_plan, pub_stats, config)
             import cProfile     # only the control thread: the zenoh threads run callbacks
 
-            prof = cProfile.Profile()
+            # CPU time of this thread, not wall time: waits for the GIL or the CPU under load
+            # would otherwise show up as the cost of whatever call was waiting
+            prof = cProfile.Profile(time.thread_time)
             try:
                 return prof.runcall(self._loop, pub_cmd, pub_state, pub_plan, pub_stats, config)
             finally:

@@ -7,6 +7,7 @@ out-of-range, oversized) is dropped, counted in a `DropCounter`, and `None` is r
 """
 from __future__ import annotations
 
+import itertools
 import math
 from collections import Counter
 from dataclasses import dataclass, field
@@ -229,21 +230,28 @@ SCHEMAS: dict[str, dict[str, F]] = {
 
 
 def _numbers(values, integers: bool, spec: F, path: str) -> None:
-    """Validate a flat list of numbers in one pass (hot: trajectories, truth, link tables)."""
-    for x in values:
-        tx = type(x)
-        if tx is float:
-            if integers:
-                raise ProtocolError(f"{path}: expected integers")
-        elif tx is not int:
-            raise ProtocolError(f"{path}: expected numbers, got {tx.__name__}")
+    """Validate a flat list of numbers (hot: trajectories, truth, link tables). Every pass is a
+    C-level builtin: a Python loop over the items cost a fleet agent ~10 % of its cycle."""
     if not values:
         return
-    lo, hi = min(values), max(values)
-    if not (math.isfinite(lo) and math.isfinite(hi)) or any(x != x for x in values):
+    types = set(map(type, values))
+    if not types <= (_INT_ONLY if integers else _NUMBER_TYPES):
+        if integers and float in types:
+            raise ProtocolError(f"{path}: expected integers")
+        bad = next(iter(types - _NUMBER_TYPES))
+        raise ProtocolError(f"{path}: expected numbers, got {bad.__name__}")
+    # the sum is finite iff every item is (inf and nan propagate; an overflow needs items far
+    # beyond any range in the schema)
+    if not math.isfinite(sum(values)):
         raise ProtocolError(f"{path}: not finite")
+    lo, hi = min(values), max(values)
     if (spec.lo is not None and lo < spec.lo) or (spec.hi is not None and hi > spec.hi):
         raise ProtocolError(f"{path}: values out of range [{spec.lo}, {spec.hi}]")
+
+
+_NUMBER_TYPES = frozenset((int, float))
+_INT_ONLY = frozenset((int,))
+_ROW_TYPES = frozenset((list, tuple))
 
 
 def _check(spec: F, value, path: str):
@@ -284,10 +292,9 @@ def _check(spec: F, value, path: str):
         if k == "strs":
             return [_check(_ID_ITEM, x, f"{path}[{i}]") for i, x in enumerate(value)]
         if spec.cols is not None:
-            for i, row in enumerate(value):
-                if not isinstance(row, (list, tuple)) or len(row) != spec.cols:
-                    raise ProtocolError(f"{path}[{i}]: expected {spec.cols} numbers")
-                _numbers(row, k == "ints", spec, f"{path}[{i}]")
+            if not set(map(type, value)) <= _ROW_TYPES or set(map(len, value)) - {spec.cols}:
+                raise ProtocolError(f"{path}: expected rows of {spec.cols} numbers")
+            _numbers(list(itertools.chain.from_iterable(value)), k == "ints", spec, path)
             return [list(r) for r in value]
         _numbers(value, k == "ints", spec, path)
         return list(value)
