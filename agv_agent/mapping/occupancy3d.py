@@ -183,29 +183,37 @@ class OccupancyMap3D:
                 # clipped segments stay inside the box; guard the rounding at corners anyway
                 mark[np.clip(flat, 0, len(mark) - 1)] = _FREE
         mark[self._flat(hit - base, dims)] = _HIT
-        e = self.edge
-        blocks = mark.reshape(nb[0], e, nb[1], e, nb[2], e).transpose(0, 2, 4, 1, 3, 5) \
-            .reshape(-1, self.block_voxels)
-        touched = np.flatnonzero(blocks.any(axis=1))
+        # Only the marked voxels are updated: a scan marks ~10 % of the blocks' voxels it
+        # touches, so gathering those (not whole blocks) is most of this function's speed.
+        idx = np.flatnonzero(mark)
+        val = mark[idx]
+        kz = idx % dims[2]
+        rest = idx // dims[2]
+        ky = rest % dims[1]
+        kx = rest // dims[1]
+        e, bits = self.edge, self.bits
+        block = ((kx >> bits) * nb[1] + (ky >> bits)) * nb[2] + (kz >> bits)
+        off = (((kx & (e - 1)) * e) + (ky & (e - 1))) * e + (kz & (e - 1))
+        present = np.zeros(int(np.prod(nb)), bool)
+        present[block] = True
+        touched = np.flatnonzero(present)
         bi, bj, bk = np.unravel_index(touched, tuple(nb))
-        bkeys = np.stack([bi, bj, bk], axis=1) + (base >> self.bits)
-        rows = self._rows_for(bkeys)
-        m = blocks[touched]
+        row_of = np.zeros(len(present), np.int64)
+        row_of[touched] = self._rows_for(np.stack([bi, bj, bk], axis=1) + (base >> bits))
+        rows = row_of[block]
 
-        lo = self._lo[rows]
-        known = self._known[rows]
+        lo = self._lo[rows, off]
+        known = self._known[rows, off]
         was_occ = known & (lo >= self.l_occ)
-        lo += self._delta[m]                                  # eq 14: L += L(n | z_h)
+        lo += self._delta[val]                                # eq 14: L += L(n | z_h)
         np.clip(lo, self.l_min, self.l_max, out=lo)
-        now_known = known | (m > 0)
-        now_occ = now_known & (lo >= self.l_occ)
-        self._lo[rows] = lo
-        self._known[rows] = now_known
+        now_occ = lo >= self.l_occ                            # every marked voxel is known now
+        self._lo[rows, off] = lo
+        self._known[rows, off] = True
 
-        # one nonzero over the union of the changes, then split
-        r, i = np.nonzero((now_occ != was_occ) | (now_known != known))
-        keys = (bkeys[r] << self.bits) + self._offsets[i]
-        occ_now, occ_was, new = now_occ[r, i], was_occ[r, i], ~known[r, i]
+        changed = np.flatnonzero((now_occ != was_occ) | ~known)
+        keys = np.stack([kx[changed], ky[changed], kz[changed]], axis=1) + base
+        occ_now, occ_was, new = now_occ[changed], was_occ[changed], ~known[changed]
         return MapChange(keys[occ_now & ~occ_was], keys[occ_was & ~occ_now], keys[new])
 
     # ---- internals -----------------------------------------------------------------------
