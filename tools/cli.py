@@ -9,6 +9,7 @@ import argparse
 import importlib
 import importlib.util
 import json
+import os
 import sys
 import threading
 from pathlib import Path
@@ -133,7 +134,8 @@ def cmd_world(args) -> int:
     install_stop_handlers(stop)
     opts = WorldOptions(ns=args.ns, mode="realtime" if args.realtime else "lockstep",
                         start_timeout_s=args.start_timeout, step_timeout_s=args.step_timeout,
-                        require=tuple(args.require), phases=args.phases)
+                        require=tuple(args.require), phases=args.phases,
+                        profile=args.profile)
     return run_world(sc, config_from_args(args), opts, stop)
 
 
@@ -147,6 +149,9 @@ def cmd_agent(args) -> int:
     if not valid_agent_id(args.id):
         print(f"error: --id {args.id!r}: letters, digits, '-' and '_' only", file=sys.stderr)
         return 2
+    if args.nice:
+        # before any thread exists, so that zenoh's threads inherit it (Linux nice is per thread)
+        os.nice(args.nice)
     stop = threading.Event()
     install_stop_handlers(stop)
     opts = AgentOptions(agent_id=args.id, ns=args.ns, config_timeout_s=args.config_timeout,
@@ -229,6 +234,8 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--phases", choices=("staggered", "aligned"), default="staggered",
                    help="realtime: spread the agents' control cycles over the period "
                         "(staggered, default) or sense every agent at once (aligned)")
+    p.add_argument("--profile", metavar="FILE",
+                   help="write a cProfile of the main loop to FILE at exit")
     _add_kind_flags(p)
     add_zenoh_arguments(p)
     p.set_defaults(func=cmd_world)
@@ -243,6 +250,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                    help="add every sample's per-critic scores to the plan messages")
     p.add_argument("--profile", metavar="FILE",
                    help="write a cProfile of the control loop to FILE at exit")
+    p.add_argument("--nice", type=int, default=0, metavar="N",
+                   help="lower this process's CPU priority by N (the launcher uses 5 so that "
+                        "the world and the recorder keep real time next to N agents)")
     add_zenoh_arguments(p)
     p.set_defaults(func=cmd_agent)
 

@@ -54,6 +54,10 @@ class RunOptions:
     plan_scores: bool = False
     profile: bool = False                  # agents write OUT/profile/ID.prof
     phases: str | None = None              # realtime control phases (world --phases)
+    # Agents run niced on one box: with N agents runnable the scheduler would give the world
+    # (physics, cameras, the clock) and the recorder 1/(N+2) of the CPU, and the world would
+    # fall behind real time. Nice 5 gives them ~3x an agent's weight when they need it.
+    agent_nice: int = 5
     start_timeout_s: float = 120.0         # N Python processes importing numpy on 2 cores
     end_timeout_s: float = 20.0            # after run_end, how long children may take to exit
     wall_timeout_s: float | None = None    # give up on a run that takes longer than this
@@ -110,6 +114,9 @@ class Fleet:
             world.append("--realtime")
         if o.phases is not None:
             world += ["--phases", o.phases]
+        if o.profile:
+            (o.out / "profile").mkdir(parents=True, exist_ok=True)
+            world += ["--profile", str(o.out / "profile" / "world.prof")]
         for flag, value in (("--seed", o.seed), ("--planner", o.planner),
                             ("--tracker", o.tracker), ("--map", o.map), ("--radio", o.radio)):
             if value is not None:
@@ -126,6 +133,8 @@ class Fleet:
         if self.opts.profile:
             (self.opts.out / "profile").mkdir(parents=True, exist_ok=True)
             argv += ["--profile", str(self.opts.out / "profile" / f"{agent_id}.prof")]
+        if self.opts.agent_nice:
+            argv += ["--nice", str(self.opts.agent_nice)]
         self._spawn(agent_id, argv)
 
     def kill(self, name: str) -> None:

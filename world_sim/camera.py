@@ -105,6 +105,27 @@ def _nearest_boxes(o, dirs, boxes):
     return np.where(hit, enter, np.inf).min(axis=1)
 
 
+@dataclass(frozen=True)
+class StaticScene:
+    """The fixed obstacles as the ray caster's arrays, converted once, not every frame."""
+
+    cylinders: np.ndarray     # (M, 4) x, y, radius, height
+    boxes: np.ndarray         # (M, 6) x, y, yaw, length, width, height
+
+
+def static_scene(obstacles) -> StaticScene:
+    cyl, box = [], []
+    for ob in obstacles:
+        if isinstance(ob, Cylinder):
+            cyl.append((ob.center[0], ob.center[1], ob.radius, ob.height))
+        elif isinstance(ob, Box):
+            box.append((ob.center[0], ob.center[1], ob.yaw, ob.size[0], ob.size[1], ob.height))
+        else:
+            raise TypeError(f"cannot render obstacle {ob!r}")
+    return StaticScene(np.asarray(cyl, dtype=float).reshape(-1, 4),
+                       np.asarray(box, dtype=float).reshape(-1, 6))
+
+
 class DepthCamera:
     """A camera with its rays precomputed; `render` is called once per frame."""
 
@@ -118,7 +139,8 @@ class DepthCamera:
                rng: np.random.Generator | None = None) -> np.ndarray:
         """uint16 (H, W) z-depth image [mm] from the robot pose (x, y, theta); 0 = no return.
 
-        obstacles: Cylinder/Box list; bounds: the outside is a wall of unlimited height;
+        obstacles: Cylinder/Box list, or its StaticScene (built once, as the world does);
+        bounds: the outside is a wall of unlimited height;
         others: (K, 4) other AGVs as short cylinders (x, y, radius, height); rng: noise and
         dropout (None renders an ideal image).
         """
@@ -135,19 +157,10 @@ class DepthCamera:
         _, ty = _slab(y, dirs[:, 1], bounds.ymin, bounds.ymax)
         t = np.minimum(t, np.minimum(tx, ty))
 
-        cyl, box = [], []
-        for ob in obstacles:
-            if isinstance(ob, Cylinder):
-                cyl.append((ob.center[0], ob.center[1], ob.radius, ob.height))
-            elif isinstance(ob, Box):
-                box.append((ob.center[0], ob.center[1], ob.yaw, ob.size[0], ob.size[1],
-                            ob.height))
-            else:
-                raise TypeError(f"cannot render obstacle {ob!r}")
-        cyl = np.asarray(cyl, dtype=float).reshape(-1, 4)
+        scene = obstacles if isinstance(obstacles, StaticScene) else static_scene(obstacles)
+        cyl, box = scene.cylinders, scene.boxes
         if others is not None and len(others):
             cyl = np.vstack([cyl, np.asarray(others, dtype=float).reshape(-1, 4)])
-        box = np.asarray(box, dtype=float).reshape(-1, 6)
         # cull what cannot be within range (bounding circles)
         cyl = cyl[np.hypot(cyl[:, 0] - x, cyl[:, 1] - y) - cyl[:, 2] <= reach]
         box = box[np.hypot(box[:, 0] - x, box[:, 1] - y)

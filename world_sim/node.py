@@ -38,6 +38,7 @@ class WorldOptions:
     linger_s: float = 0.3                  # after run_end, let the last messages drain
     require: tuple[str, ...] = ()          # other liveliness names to wait for (e.g. recorder)
     phases: str = "staggered"              # realtime: agents' control phases, staggered | aligned
+    profile: str | None = None             # write a cProfile of the main loop to this file
 
 
 @dataclass
@@ -331,8 +332,15 @@ def run_world(scenario: Scenario, conf: zenoh.Config, opts: WorldOptions,
               stop: threading.Event) -> int:
     node = WorldNode(scenario, opts, stop)
     with zenoh.open(conf) as session:
-        return node.run(session)
+        if opts.profile is None:
+            return node.run(session)
+        import cProfile     # the main thread's CPU time (see agv_agent.node)
 
+        prof = cProfile.Profile(time.thread_time)
+        try:
+            return prof.runcall(node.run, session)
+        finally:
+            prof.dump_stats(opts.profile)
 
 
 def start_detail(sc: Scenario, mode: str) -> dict:

@@ -58,7 +58,8 @@ class WorldSim:
             self.bodies[a.id] = Body(a.id, a.robot, *a.start)
             for j, purpose in enumerate(("motion", "camera", "fix")):
                 self._rng[(purpose, a.id)] = np.random.default_rng([sc.seed, j, i])
-        self._camera = None
+        self._cameras = {}          # agent id -> DepthCamera (rays computed once)
+        self._scene = None          # the obstacles as ray-caster arrays, built once
 
     @property
     def t(self) -> float:
@@ -198,14 +199,19 @@ class WorldSim:
 
     def _render(self, agent_id: str, cam) -> dict:
         from agv_agent.depth_codec import encode_depth
-        from world_sim.camera import intrinsics, render_depth
+        from world_sim.camera import DepthCamera, intrinsics, static_scene
 
+        if self._scene is None:
+            self._scene = static_scene(self.scenario.obstacles)
+        camera = self._cameras.get(agent_id)
+        if camera is None or camera.params != cam:
+            camera = self._cameras[agent_id] = DepthCamera(cam)
         b = self.bodies[agent_id]
         others = np.array([[o.x, o.y, o.robot.radius, o.robot.height]
                            for i, o in self.bodies.items() if i != agent_id]).reshape(-1, 4)
-        depth = render_depth(cam, b.pose(), self.scenario.obstacles, self.scenario.bounds,
-                             others, self._rng[("camera", agent_id)])
-        return {"depth": encode_depth(depth), "intrinsics": intrinsics(cam)}
+        depth = camera.render(b.pose(), self._scene, self.scenario.bounds, others,
+                              self._rng[("camera", agent_id)])
+        return {"depth": encode_depth(depth), "intrinsics": camera.intrinsics}
 
     def truth(self) -> dict:
         return {
