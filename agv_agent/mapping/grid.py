@@ -4,7 +4,7 @@ Both the prior map (floor plan) and the camera map end here, so the planner sees
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -22,6 +22,8 @@ class DistanceField:
     resolution: float
     dist: np.ndarray
     occupied: np.ndarray  # bool (H, W): the occupancy the field was built from
+    _edge_padded: np.ndarray | None = field(default=None, init=False, repr=False,
+                                            compare=False)
 
     @classmethod
     def from_occupancy(cls, occupied: np.ndarray, origin, resolution: float) -> "DistanceField":
@@ -32,6 +34,14 @@ class DistanceField:
         d = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
         return cls(tuple(map(float, origin)), float(resolution),
                    (d * resolution).astype(np.float32), occ)
+
+    def edge_padded(self) -> np.ndarray:
+        """`dist` with one cell of its edge values around it, flattened (built once): lets a
+        bilinear lookup read its four neighbours with flat `take`s and no per-corner clipping.
+        A field is not modified after its first query (the camera map builds a new one)."""
+        if self._edge_padded is None:
+            self._edge_padded = np.pad(self.dist, 1, mode="edge").ravel()
+        return self._edge_padded
 
     def cell_of(self, x, y):
         """World coordinates -> integer (row, col) indices (may fall outside the grid)."""

@@ -59,14 +59,15 @@ def field_lookup(field, x, y):
     c0 = np.floor(u)
     r0 = np.floor(v)
     fu, fv = u - c0, v - r0
-    c0 = c0.astype(np.int64)
-    r0 = r0.astype(np.int64)
     inside = (r0 >= -1) & (r0 < h) & (c0 >= -1) & (c0 < w)
-    ca, cb = np.clip(c0, 0, w - 1), np.clip(c0 + 1, 0, w - 1)
-    ra, rb = np.clip(r0, 0, h - 1), np.clip(r0 + 1, 0, h - 1)
-    d = field.dist
-    top = d[ra, ca] * (1.0 - fu) + d[ra, cb] * fu
-    bot = d[rb, ca] * (1.0 - fu) + d[rb, cb] * fu
+    # corner (r0, c0) in the edge-padded field: reading it and its +1 neighbours there gives
+    # exactly the values of clipping each corner index into the unpadded field
+    stride = w + 2
+    i00 = (np.clip(r0, -1, h - 1).astype(np.int64) + 1) * stride \
+        + np.clip(c0, -1, w - 1).astype(np.int64) + 1
+    d = field.edge_padded()
+    top = d.take(i00) * (1.0 - fu) + d.take(i00 + 1) * fu
+    bot = d.take(i00 + stride) * (1.0 - fu) + d.take(i00 + stride + 1) * fu
     return np.where(inside, top * (1.0 - fv) + bot * fv, 0.0)
 
 

@@ -30,6 +30,7 @@ class NavigationFunction:
         self.sight_margin = sight_margin  # line of sight keeps this gap beyond the radius [m]
         self.clearance = clearance      # wanted gap beyond the radius along the path [m]
         self.grids: dict[float, np.ndarray] = {}
+        self.downhill: dict[float, np.ndarray] = {}   # need -> next cell of steepest descent
         self.res = resolution
         self.refresh_s = refresh_s
         self.lookahead = lookahead
@@ -49,7 +50,7 @@ class NavigationFunction:
 
     def build(self, field: DistanceField, goal) -> None:
         """Drop the old grids; the first `carrot` builds the one it needs."""
-        self.field, self.grids = field, {}
+        self.field, self.grids, self.downhill = field, {}, {}
         self.origin = field.origin
         self.cost = self.grid(self.radius + self.clearance)
 
@@ -57,6 +58,26 @@ class NavigationFunction:
         if need not in self.grids:
             self.grids[need] = self.dijkstra(self.field, self.goal, need)
         return self.grids[need]
+
+    def descent(self, need: float) -> np.ndarray:
+        """Flat index of each cell's steepest-descent neighbour on grid(need), -1 at a minimum.
+
+        Built once per grid, so following the path is a few integer lookups per cycle. Ties
+        go to the first neighbour in _NEIGHBOURS order, as a scan in that order would."""
+        if need not in self.downhill:
+            cost = self.grid(need)
+            ny, nx = cost.shape
+            padded = np.pad(cost, 1, constant_values=np.inf)
+            around = np.stack([padded[1 + dr:1 + dr + ny, 1 + dc:1 + dc + nx]
+                               for dr, dc in _NEIGHBOURS])
+            k = np.argmin(around, axis=0)
+            best = np.take_along_axis(around, k[None], axis=0)[0]
+            dr = np.array([d[0] for d in _NEIGHBOURS])[k]
+            dc = np.array([d[1] for d in _NEIGHBOURS])[k]
+            r, c = np.indices((ny, nx))
+            nxt = (r + dr) * nx + (c + dc)
+            self.downhill[need] = np.where(best < cost, nxt, -1).ravel()
+        return self.downhill[need]
 
     def dijkstra(self, field: DistanceField, goal, need: float) -> np.ndarray:
         h0, w0 = field.dist.shape
@@ -129,19 +150,15 @@ class NavigationFunction:
         if rc is None:
             return None
         r, c = rc
-        ny, nx = cost.shape
+        nx = cost.shape[1]
+        nxt = self.descent(need)
         path = [(r, c)]
-        steps = int(self.lookahead / self.res) + 2
-        for _ in range(steps):
-            best, best_cost = None, cost[r, c]
-            for dr, dc in _NEIGHBOURS:
-                rr, cc = r + dr, c + dc
-                if 0 <= rr < ny and 0 <= cc < nx and cost[rr, cc] < best_cost:
-                    best, best_cost = (rr, cc), cost[rr, cc]
-            if best is None:
+        i = r * nx + c
+        for _ in range(int(self.lookahead / self.res) + 2):
+            i = int(nxt[i])
+            if i < 0:
                 break
-            r, c = best
-            path.append(best)
+            path.append(divmod(i, nx))
         pts = np.array([self.centre(p) for p in path])
         p0 = np.asarray(pose[:2], dtype=float)
         gl = np.asarray(self.goal)
