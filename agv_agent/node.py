@@ -338,7 +338,6 @@ class AgentNode:
                                 t=self.last_t if t is None else t, counters=counters,
                                 final=final))
 
-
     def _runtime_counters(self) -> dict:
         pct = percentile
         with self._count_lock:

@@ -199,7 +199,7 @@ class WorldSim:
 
     def _render(self, agent_id: str, cam) -> dict:
         from agv_agent.depth_codec import encode_depth
-        from world_sim.camera import DepthCamera, intrinsics, static_scene
+        from world_sim.camera import DepthCamera, static_scene
 
         if self._scene is None:
             self._scene = static_scene(self.scenario.obstacles)
