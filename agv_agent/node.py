@@ -49,6 +49,7 @@ class AgentOptions:
     unsubscribe_after_s: float = 5.0    # drop a state subscription once not near for this long
     plan_scores: bool = False           # add samples and per-critic scores to `plan`
     profile: str | None = None          # write a cProfile of the control loop to this file
+    gil_switch_s: float = 0.0005        # sys.setswitchinterval: bounds a callback's GIL wait
 
 
 class ConfigError(RuntimeError):
@@ -353,6 +354,10 @@ class AgentNode:
 
 
 def run_agent(opts: AgentOptions, conf: zenoh.Config, stop: threading.Event) -> int:
+    # A neighbour's state is handled in a zenoh thread that needs the GIL; while the control
+    # thread computes, CPython hands the GIL over only every switch interval (5 ms by
+    # default), which would be the floor of the state latency. 0.5 ms bounds it instead.
+    sys.setswitchinterval(opts.gil_switch_s)
     node = AgentNode(opts, stop)
     with zenoh.open(conf) as session:
         try:
