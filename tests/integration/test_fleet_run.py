@@ -5,6 +5,7 @@ import subprocess
 import time
 
 import pytest
+from agv_tools.recorder import McapLog
 from agv_tools.summary import without_timing
 from fleet import alive, children_of, cli, run, run_fleet
 
@@ -83,3 +84,19 @@ def test_bad_scenario_file_names_file_and_key(tmp_path):
     p = run("run", str(bad), "--out", str(tmp_path / "o"), timeout=60)
     assert p.returncode == 2
     assert "bad.toml: agents[0].goal: missing" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_realtime_run_senses_each_agent_at_its_own_phase_and_succeeds(tmp_path):
+    s = run_fleet("paper-crossroad", tmp_path, "--realtime", "--map", "prior")
+    assert s["mode"] == "realtime" and s["success"] and not s["collisions"], s["end_reason"]
+    dt, h = 0.1, 0.02                     # paper-crossroad: 10 Hz control, 50 Hz physics
+    phase = {}
+    for m, msg in McapLog(tmp_path / "fleet.mcap").decoded():
+        if m.msg_type == "sense":
+            agent = m.key.split("/")[2]
+            # t = tick period + the agent's phase, a whole number of physics steps
+            offset = round((msg["t"] - msg["tick"] * dt) / h)
+            assert abs(msg["t"] - msg["tick"] * dt - offset * h) < 1e-9
+            phase.setdefault(agent, set()).add(offset)
+    # two agents, five substeps: phases 0 and 2 (index * substeps // agents), fixed
+    assert phase == {"agv1": {0}, "agv2": {2}}
