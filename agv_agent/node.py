@@ -19,6 +19,7 @@ wait, exits.
 """
 from __future__ import annotations
 
+import gc
 import math
 import queue
 import resource
@@ -163,6 +164,11 @@ class AgentNode:
             self._subscribe_states(peers, 0.0)
         self._hello(pub_state, peers, config)
         token = session.liveliness().declare_token(k.alive(me))
+        # Everything built so far (modules, the map, the planner) lives as long as the process:
+        # freezing it keeps the collector's full passes, which would otherwise walk it all and
+        # stall the control loop and the callbacks for tens of ms, to the objects made later.
+        gc.collect()
+        gc.freeze()
         try:
             if self.opts.profile is None:
                 return self._loop(pub_cmd, pub_state, pub_plan, pub_stats, config)

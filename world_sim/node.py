@@ -15,6 +15,7 @@ real robots are) and its command acts from when it arrives; late agents act late
 """
 from __future__ import annotations
 
+import gc
 import queue
 import threading
 import time
@@ -129,6 +130,8 @@ class WorldNode:
                                       | (set(self.opts.require) - self.inbox.others))}))
                 return 1
             self.started = True
+            gc.collect()        # see agv_agent.node: no full collections over start-up objects
+            gc.freeze()
             self._publish_event(Event("start", 0.0, detail=start_detail(self.sc,
                                                                           self.opts.mode)))
             for e in self.sim.begin():
