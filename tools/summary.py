@@ -186,6 +186,8 @@ class SummaryBuilder:
                 "agents": {i: {k: _r(ag.stats.get(k), 3) for k in RUNTIME_KEYS}
                            for i, ag in sorted(self.agents.items())},
                 "world_deadline_misses": {i: int(n) for i, n in sorted(misses.items())},
+                # the world process's CPU time per control period (physics, cameras, radio)
+                "world_cpu_ms_per_tick": _r((self.end or {}).get("cpu_ms_per_tick"), 3),
             },
         }
 

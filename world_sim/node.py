@@ -130,6 +130,7 @@ class WorldNode:
                                       | (set(self.opts.require) - self.inbox.others))}))
                 return 1
             self.started = True
+            cpu0 = time.process_time()
             gc.collect()        # see agv_agent.node: no full collections over start-up objects
             gc.freeze()
             self._publish_event(Event("start", 0.0, detail=start_detail(self.sc,
@@ -140,6 +141,7 @@ class WorldNode:
             self._publish_event(Event("run_end", self.sim.t, detail={
                 "reason": reason, "ticks": self.sim.tick,
                 "deadline_misses": self.deadline_misses,
+                "cpu_ms_per_tick": (time.process_time() - cpu0) * 1e3 / max(1, self.sim.tick),
                 "dropped": dict(self.inbox.drops.dropped)}))
             time.sleep(self.opts.linger_s)
             return 0

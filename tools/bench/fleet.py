@@ -9,7 +9,8 @@ msgs_in_per_agent_s, latency_ms_p99, ...}, ...]}:
 - rss_mb: peak resident memory of the largest agent process;
 - msgs_in_per_agent_s: messages an agent receives per sim second (mean over agents);
 - latency_ms_p99: state latency from a neighbour's publish to this agent's planner (largest
-  agent p99; wall clocks of one machine).
+  agent p99; wall clocks of one machine);
+- world_cpu_ms_per_tick: the world process's CPU time per control period.
 """
 from __future__ import annotations
 
@@ -77,6 +78,7 @@ def run(args) -> dict:
             "latency_ms_p99": round(float(max(col("latency_ms_p99"))), 3),
             "latency_ms_p50": round(float(np.median(col("latency_ms_p50"))), 3),
             "state_subscriptions_mean": round(float(np.mean(col("state_subscriptions"))), 2),
+            "world_cpu_ms_per_tick": s["timing"].get("world_cpu_ms_per_tick"),
             "sim_s": s["sim_time_s"], "rtf": s["timing"]["rtf"],
             "collisions": len(s["collisions"]),
         })
