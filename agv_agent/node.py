@@ -19,6 +19,7 @@ wait, exits.
 """
 from __future__ import annotations
 
+import gc
 import math
 import queue
 import resource
@@ -49,6 +50,7 @@ class AgentOptions:
     unsubscribe_after_s: float = 5.0    # drop a state subscription once not near for this long
     plan_scores: bool = False           # add samples and per-critic scores to `plan`
     profile: str | None = None          # write a cProfile of the control loop to this file
+    gil_switch_s: float = 0.0005        # sys.setswitchinterval: bounds a callback's GIL wait
 
 
 class ConfigError(RuntimeError):
@@ -162,6 +164,11 @@ class AgentNode:
             self._subscribe_states(peers, 0.0)
         self._hello(pub_state, peers, config)
         token = session.liveliness().declare_token(k.alive(me))
+        # Everything built so far (modules, the map, the planner) lives as long as the process:
+        # freezing it keeps the collector's full passes, which would otherwise walk it all and
+        # stall the control loop and the callbacks for tens of ms, to the objects made later.
+        gc.collect()
+        gc.freeze()
         try:
             if self.opts.profile is None:
                 return self._loop(pub_cmd, pub_state, pub_plan, pub_stats, config)
@@ -338,7 +345,6 @@ class AgentNode:
                                 t=self.last_t if t is None else t, counters=counters,
                                 final=final))
 
-
     def _runtime_counters(self) -> dict:
         pct = percentile
         with self._count_lock:
@@ -354,6 +360,10 @@ class AgentNode:
 
 
 def run_agent(opts: AgentOptions, conf: zenoh.Config, stop: threading.Event) -> int:
+    # A neighbour's state is handled in a zenoh thread that needs the GIL; while the control
+    # thread computes, CPython hands the GIL over only every switch interval (5 ms by
+    # default), which would be the floor of the state latency. 0.5 ms bounds it instead.
+    sys.setswitchinterval(opts.gil_switch_s)
     node = AgentNode(opts, stop)
     with zenoh.open(conf) as session:
         try:

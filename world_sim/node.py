@@ -15,6 +15,7 @@ real robots are) and its command acts from when it arrives; late agents act late
 """
 from __future__ import annotations
 
+import gc
 import queue
 import threading
 import time
@@ -38,6 +39,7 @@ class WorldOptions:
     linger_s: float = 0.3                  # after run_end, let the last messages drain
     require: tuple[str, ...] = ()          # other liveliness names to wait for (e.g. recorder)
     phases: str = "staggered"              # realtime: agents' control phases, staggered | aligned
+    profile: str | None = None             # write a cProfile of the main loop to this file
 
 
 @dataclass
@@ -128,6 +130,9 @@ class WorldNode:
                                       | (set(self.opts.require) - self.inbox.others))}))
                 return 1
             self.started = True
+            cpu0 = time.process_time()
+            gc.collect()        # see agv_agent.node: no full collections over start-up objects
+            gc.freeze()
             self._publish_event(Event("start", 0.0, detail=start_detail(self.sc,
                                                                           self.opts.mode)))
             for e in self.sim.begin():
@@ -136,6 +141,7 @@ class WorldNode:
             self._publish_event(Event("run_end", self.sim.t, detail={
                 "reason": reason, "ticks": self.sim.tick,
                 "deadline_misses": self.deadline_misses,
+                "cpu_ms_per_tick": (time.process_time() - cpu0) * 1e3 / max(1, self.sim.tick),
                 "dropped": dict(self.inbox.drops.dropped)}))
             time.sleep(self.opts.linger_s)
             return 0
@@ -331,8 +337,15 @@ def run_world(scenario: Scenario, conf: zenoh.Config, opts: WorldOptions,
               stop: threading.Event) -> int:
     node = WorldNode(scenario, opts, stop)
     with zenoh.open(conf) as session:
-        return node.run(session)
+        if opts.profile is None:
+            return node.run(session)
+        import cProfile     # the main thread's CPU time (see agv_agent.node)
 
+        prof = cProfile.Profile(time.thread_time)
+        try:
+            return prof.runcall(node.run, session)
+        finally:
+            prof.dump_stats(opts.profile)
 
 
 def start_detail(sc: Scenario, mode: str) -> dict:
