@@ -10,10 +10,14 @@ msgs_in_per_agent_s, latency_ms_p99, ...}, ...]}:
 - msgs_in_per_agent_s: messages an agent receives per sim second (mean over agents);
 - latency_ms_p99: state latency from a neighbour's publish to this agent's planner (largest
   agent p99; wall clocks of one machine);
-- world_cpu_ms_per_tick: the world process's CPU time per control period.
+- world_cpu_ms_per_tick: the world process's CPU time per control period;
+- steal_ms, steal_stalls: CPU time stolen from this (virtual) machine by its host during the
+  run, and the 100 ms windows with >= 50 ms stolen: every process stalls in those, whatever
+  the fleet does, so they set a floor under missed_fraction on a shared VM.
 """
 from __future__ import annotations
 
+import os
 import tempfile
 import threading
 from pathlib import Path
@@ -32,7 +36,49 @@ def add_arguments(parser) -> None:
     parser.add_argument("--record", action="store_true", help="also record fleet.mcap")
     parser.add_argument("--phases", choices=("staggered", "aligned"), default="staggered",
                         help="realtime control phases (default staggered)")
+    parser.add_argument("--pixel-stride", type=int, default=None, metavar="N",
+                        help="[mapping] pixel_stride of every AGV (default: the scenario's, 1)")
     parser.add_argument("--seed", type=int, default=0)
+
+
+class StealMeter:
+    """Samples the `steal` column of /proc/stat every 100 ms while in the `with` block."""
+
+    def __init__(self, period_s: float = 0.1):
+        self.period_s = period_s
+        self.total_ms = None
+        self.stalls = None
+        self._stop = threading.Event()
+
+    @staticmethod
+    def _read() -> int | None:
+        try:
+            with open("/proc/stat") as f:
+                return int(f.readline().split()[8])   # cpu user nice system idle ... steal
+        except (OSError, IndexError, ValueError):
+            return None
+
+    def _run(self) -> None:
+        hz = os.sysconf("SC_CLK_TCK")
+        prev = first = self._read()
+        if first is None:
+            return
+        stalls = 0
+        while not self._stop.wait(self.period_s):
+            cur = self._read()
+            stalls += int((cur - prev) * 1000 / hz >= 50)
+            prev = cur
+        self.total_ms = round((prev - first) * 1000 / hz)
+        self.stalls = stalls
+
+    def __enter__(self):
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
 
 
 def run(args) -> dict:
@@ -45,13 +91,17 @@ def run(args) -> dict:
     for n in [int(x) for x in str(args.agents).split(",") if x]:
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "scenario.toml"
-            path.write_text(tomli_w.dumps(warehouse(n, args.seed, duration_s=args.seconds)))
+            data = warehouse(n, args.seed, duration_s=args.seconds)
+            if args.pixel_stride:
+                data["mapping"] = {"pixel_stride": args.pixel_stride}
+            path.write_text(tomli_w.dumps(data))
             sc = load_scenario(str(path)).with_overrides(mapping=args.map_kind)
             opts = RunOptions(scenario_arg=str(path), out=Path(tmp) / "run",
                               realtime=args.realtime, map=args.map_kind, record=args.record,
                               progress=False, quiet=True, start_timeout_s=300.0,
                               phases=args.phases if args.realtime else None)
-            code, s = run_fleet(sc, opts, threading.Event())
+            with StealMeter() as steal:
+                code, s = run_fleet(sc, opts, threading.Event())
         if code != 0 or s is None:
             rows.append({"agents": n, "error": f"run failed (exit {code})"})
             continue
@@ -79,6 +129,9 @@ def run(args) -> dict:
             "latency_ms_p50": round(float(np.median(col("latency_ms_p50"))), 3),
             "state_subscriptions_mean": round(float(np.mean(col("state_subscriptions"))), 2),
             "world_cpu_ms_per_tick": s["timing"].get("world_cpu_ms_per_tick"),
+            # CPU time the hypervisor took from this VM during the run, and the 100 ms windows
+            # in which it took >= 50 ms (the whole fleet stalls then; each costs ~N misses)
+            "steal_ms": steal.total_ms, "steal_stalls": steal.stalls,
             "sim_s": s["sim_time_s"], "rtf": s["timing"]["rtf"],
             "collisions": len(s["collisions"]),
         })
