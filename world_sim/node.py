@@ -187,7 +187,8 @@ class WorldNode:
         """Physics on the wall clock, one substep every 1/physics_hz seconds. Agent i is sensed
         at its phase (a substep of the period) and its newest command is applied from the
         substep after it arrived: commands act with their real latency. A command that has not
-        answered its sense by the agent's next sense, one period later, is a deadline miss."""
+        answered its sense by the agent's next sense, one period later, is a deadline miss.
+        The wall clock starts after the first period, once every agent has answered it."""
         h = self.sim.h
         self.sim.staggered = self.opts.phases == "staggered"
         by_phase = [[] for _ in range(self.sim.substeps)]
@@ -217,10 +218,27 @@ class WorldNode:
             for e in self.sim.end_period():
                 self._publish_event(e)
             wall += self.sc.dt
+            if self.sim.tick == 1:
+                # The clock starts when the fleet is ready: an agent's first cycle carries its
+                # one-off costs (first map frame, first path search, solver set-up, lazy
+                # imports), ~10x a normal cycle, and N of them at once are no deadline test.
+                self._wait_first_answers(sensed)
+                wall = time.monotonic()
             reason = self.sim.finished()
             if reason:
                 self._publish_tick_outputs(self.sim.links())
                 return reason
+
+    def _wait_first_answers(self, sensed: dict) -> None:
+        deadline = time.monotonic() + self.opts.step_timeout_s
+        with self.inbox.cond:
+            while not self.stop.is_set():
+                missing = [i for i in sensed if i in self.inbox.live
+                           and self.inbox.cmds.get(i, (-1,))[0] < 0]
+                left = deadline - time.monotonic()
+                if not missing or left <= 0:
+                    return
+                self.inbox.cond.wait(min(left, 0.05))
 
     def _sleep_until(self, when: float) -> bool:
         """Wait for a wall-clock instant (at once if already past); True when stopped."""

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import zlib
 
 import numpy as np
 
@@ -127,6 +128,9 @@ class DwaPlanner:
         relaxed = ctx.t < self.recover_until
         aim = None
         if self.nav is not None:
+            if self.nav.built_at == -math.inf:   # a fixed per-agent phase of the refreshes
+                self.nav.refresh_offset_s = self.p.nav_refresh_s * (
+                    zlib.crc32(ctx.agent_id.encode()) % 997) / 997
             self.nav.update(ctx.field, goal, ctx.t)
             aim = self.nav.carrot(ctx.pose)
         if relaxed:

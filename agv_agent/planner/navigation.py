@@ -37,6 +37,7 @@ class NavigationFunction:
         self.goal = None
         self.field_id = None
         self.built_at = -math.inf
+        self.refresh_offset_s = 0.0       # set per agent (see update)
         self.cost = None
 
     def update(self, field: DistanceField, goal, t: float) -> None:
@@ -45,7 +46,12 @@ class NavigationFunction:
                                                          goal[1] - self.goal[1]) < 1e-6
         if same_goal and (id(field) == self.field_id or t - self.built_at < self.refresh_s):
             return
-        self.goal, self.field_id, self.built_at = goal, id(field), t
+        # The first refresh comes early by this agent's own offset: every AGV of a fleet
+        # builds its first grid at t = 0, and without the offset all of them would rebuild
+        # (~10-30 ms each) in the same control period every refresh_s, for ever.
+        first = self.built_at == -math.inf
+        self.goal, self.field_id = goal, id(field)
+        self.built_at = t - (self.refresh_offset_s if first else 0.0)
         self.build(field, goal)
 
     def build(self, field: DistanceField, goal) -> None:

@@ -403,3 +403,31 @@ def test_too_close_to_a_stopped_agv_no_sample_creeps_towards_it():
     ctx = ctx_at(pose, agent_id="low", priority=2, neighbours=[nb])
     crit.prepare(ctx, cand)
     assert crit.illegal(ctx, cand)["agv_reach"].tolist() == [True, True, False, False]
+
+
+def test_navigation_refreshes_are_spread_over_the_fleet_by_agent():
+    from agv_agent.planner.navigation import NavigationFunction
+
+    occ = np.zeros((60, 100), bool)
+    fields = [DistanceField.from_occupancy(occ, (0.0, 0.0), 0.05) for _ in range(2)]
+
+    def rebuilt_at(offset: float, t: float) -> bool:
+        nav = NavigationFunction(0.2, refresh_s=2.0)
+        nav.refresh_offset_s = offset
+        nav.update(fields[0], (4.0, 1.5), 0.0)
+        before = nav.built_at
+        nav.update(fields[1], (4.0, 1.5), t)          # a new map, 1.6 s later
+        return nav.built_at != before
+
+    assert not rebuilt_at(0.0, 1.6) and rebuilt_at(0.5, 1.6) and rebuilt_at(0.0, 2.0)
+    # the planner gives each agent its own fixed offset, the same in every run
+    offsets = []
+    for agent in ("agv1", "agv2", "agv3", "agv1"):
+        planner = make_planner("improved", PlannerParams())
+        ctx = T.PlanContext(pose=np.array([0.5, 1.5, 0.0]), v=0.0, w=0.0,
+                            goal=np.array([4.0, 1.5]), field=fields[0], t=0.0, dt=0.1,
+                            agent_id=agent)
+        planner.plan(ctx)
+        offsets.append(planner.nav.refresh_offset_s)
+    assert offsets[0] == offsets[3] and len(set(offsets)) == 3
+    assert all(0.0 <= o < 2.0 for o in offsets)
