@@ -188,6 +188,8 @@ class SummaryBuilder:
                 "world_deadline_misses": {i: int(n) for i, n in sorted(misses.items())},
                 # the world process's CPU time per control period (physics, cameras, radio)
                 "world_cpu_ms_per_tick": _r((self.end or {}).get("cpu_ms_per_tick"), 3),
+                # realtime: times an AGV was braked because its command was 3 periods old
+                "watchdog_stops": (self.end or {}).get("watchdog_stops"),
             },
         }
 

@@ -40,6 +40,7 @@ class WorldOptions:
     require: tuple[str, ...] = ()          # other liveliness names to wait for (e.g. recorder)
     phases: str = "staggered"              # realtime: agents' control phases, staggered | aligned
     profile: str | None = None             # write a cProfile of the main loop to this file
+    cmd_watchdog_ticks: int = 3            # realtime: brake an AGV whose command is this old
 
 
 @dataclass
@@ -64,6 +65,8 @@ class WorldNode:
         self.ids = [a.id for a in scenario.agents]
         self.inbox = _Inbox()
         self.deadline_misses = {i: 0 for i in self.ids}
+        self.watchdog_stopped: set = set()       # realtime: AGVs braked by the command watchdog
+        self.watchdog_stops = 0
         self.started = False
 
     # ---------------------------------------------------------------- callbacks (zenoh threads)
@@ -142,6 +145,7 @@ class WorldNode:
                 "reason": reason, "ticks": self.sim.tick,
                 "deadline_misses": self.deadline_misses,
                 "cpu_ms_per_tick": (time.process_time() - cpu0) * 1e3 / max(1, self.sim.tick),
+                "watchdog_stops": self.watchdog_stops,
                 "dropped": dict(self.inbox.drops.dropped)}))
             time.sleep(self.opts.linger_s)
             return 0
@@ -248,9 +252,20 @@ class WorldNode:
         return self.stop.is_set()
 
     def _apply_commands(self) -> None:
-        """Every agent's newest command acts from this substep on."""
+        """Every agent's newest command acts from this substep on, unless it is older than the
+        watchdog: then the AGV brakes, as a motor controller does when its host goes quiet.
+        An overloaded agent's commands, acting periods late, would otherwise steer its AGV
+        into whatever its plan did not foresee."""
+        oldest = self.sim.tick - self.opts.cmd_watchdog_ticks
         with self.inbox.cond:
-            for i, (_, v, w) in self.inbox.cmds.items():
+            for i, (c_tick, v, w) in self.inbox.cmds.items():
+                if c_tick < oldest and i not in self.sim.lost:
+                    v = w = 0.0
+                    if i not in self.watchdog_stopped:
+                        self.watchdog_stopped.add(i)
+                        self.watchdog_stops += 1
+                else:
+                    self.watchdog_stopped.discard(i)
                 self.sim.command(i, v, w)
 
     def _answered(self, agent: str, tick: int) -> bool:

@@ -132,6 +132,7 @@ def run(args) -> dict:
             # CPU time the hypervisor took from this VM during the run, and the 100 ms windows
             # in which it took >= 50 ms (the whole fleet stalls then; each costs ~N misses)
             "steal_ms": steal.total_ms, "steal_stalls": steal.stalls,
+            "watchdog_stops": s["timing"].get("watchdog_stops"),
             "sim_s": s["sim_time_s"], "rtf": s["timing"]["rtf"],
             "collisions": len(s["collisions"]),
         })
