@@ -9,9 +9,10 @@ Lockstep: tick k's sense goes to every live agent; the world advances only when 
 has answered tick k with its cmd (bounded wait; a silent agent is sent its sense again). Each
 sense carries the agent's row of the link table, restricted to the senders that answered the
 previous tick, so the agent knows exactly which neighbour states to wait for: that is what makes
-two runs of one seed identical. Realtime: physics runs on the wall clock, one substep per 1/physics_hz; each
-agent is sensed at its own phase within the period (staggered, as the unsynchronised clocks of
-real robots are) and its command acts from when it arrives; late agents act late, as on a LAN.
+two runs of one seed identical. Realtime: physics runs on the wall clock, one substep per
+1/physics_hz; each agent is sensed at its own phase within the period (staggered, as the
+unsynchronised clocks of real robots are) and its command acts from when it arrives; late agents
+act late, as on a LAN, and a command watchdog brakes an AGV whose agent has gone quiet.
 """
 from __future__ import annotations
 
