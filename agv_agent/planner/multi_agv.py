@@ -85,13 +85,18 @@ class ReachRegion:
                          [self.x + far * math.cos(c + h), self.y + far * math.sin(c + h)]])
 
     def distance(self, px, py, tau):
-        """Distance from points (S, K) to the region at the matching times tau (K,)."""
+        """Distance from points (S, K) to the region at the matching times tau (K,); negative
+        inside the sector's radius (by how much the point is inside)."""
         c, h, r = self.shape_at(tau)
         rx, ry = px - self.x, py - self.y
         dist_apex = np.hypot(rx, ry)
         phi = np.abs((np.arctan2(ry, rx) - c + np.pi) % (2.0 * np.pi) - np.pi)
         inside = (phi <= h) | (h >= np.pi)
-        d_in = np.maximum(dist_apex - r, 0.0)
+        # signed inside the radius: how deep a point is still ranks samples when the region
+        # (say, of a stale neighbour, growing at v_max) swallows all of them; clamped at 0,
+        # every sample tied and the least-bad rule let an AGV in a blackout drive straight at
+        # the neighbour's last known position (random-5-7 + dropout)
+        d_in = dist_apex - r
         d_out = None
         for side in (-1.0, 1.0):
             ex, ey = np.cos(c + side * h), np.sin(c + side * h)
@@ -147,13 +152,14 @@ class ReachRegionCritic(Critic):
     name = "agv_reach"
 
     def __init__(self, robot: RobotParams, reach_time: float, margin: float,
-                 stale_after_s: float, yield_margin: float = 0.0):
+                 stale_after_s: float, yield_margin: float = 0.0, stale_cap_s: float = 3.0):
         super().__init__(0.0)
         self.robot = robot
         self.reach_time = reach_time
         self.margin = margin
         self.yield_margin = yield_margin
         self.stale_after_s = stale_after_s
+        self.stale_cap_s = stale_cap_s
         self.least_bad_tol = 0.005     # [m]; granted anew each cycle, so kept small
         self.approach_tol = 0.001      # [m]; inside the margin, how much closer a sample may get
         self.mask = None
@@ -166,7 +172,12 @@ class ReachRegionCritic(Critic):
         for nb in ctx.neighbours:
             region = ReachRegion.from_neighbour(nb, self.stale_after_s, self.robot.v_max)
             d_s = neighbour_distance(ctx, nb)
-            if d_s > ctx.sense_range + region.v_reach * nb.age_s:
+            # The region grows with the age of the information, but not for ever: a neighbour
+            # unheard for minutes (out of range) would otherwise cover the whole floor and
+            # freeze everyone who ever heard it; past the cap it stays a bounded disc at its
+            # last position, as conservative as a 3 s blackout
+            age = min(nb.age_s, self.stale_cap_s)
+            if d_s > ctx.sense_range + region.v_reach * age:
                 continue
             need = self.robot.radius + nb.radius + self.margin
             if nb.mode not in PASSIVE and goes_first(nb.priority, nb.id, ctx.priority,
@@ -179,13 +190,13 @@ class ReachRegionCritic(Critic):
                                      min(0.0, nb.w), max(0.0, nb.w), disc=nb.v < 0.0)
                 need = self.robot.radius + nb.radius + self.margin
             # cheap reject: points farther than the largest region radius + need are safe
-            reach = region.v_reach * (tau[-1] + nb.age_s) + need
+            reach = region.v_reach * (tau[-1] + age) + need
             near = (np.abs(px - region.x) < reach) & (np.abs(py - region.y) < reach)
             rows = near.any(axis=1)
             if not rows.any():
                 continue
             depth = np.full(cand.v.shape, -np.inf)
-            depth[rows] = (need - region.distance(px[rows], py[rows], tau + nb.age_s)).max(axis=1)
+            depth[rows] = (need - region.distance(px[rows], py[rows], tau + age)).max(axis=1)
             worst_case_best = float(depth.min())
             if worst_case_best > 0.0:
                 # nobody stays clear (we are already too close): keep the least-bad samples,

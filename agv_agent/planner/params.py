@@ -47,6 +47,7 @@ class PlannerParams:
     reach_time: float = 1.0          # "next interval" of the neighbour's reachable region [s]
     agv_margin: float = 0.05         # extra gap kept to the inflated reachable region [m]
     stale_after_s: float = 0.5       # older neighbour info -> full-disc region at max speed [s]
+    stale_cap_s: float = 3.0         # the region stops growing at this information age [s]
     yield_margin: float = 0.15       # extra gap a lower-priority AGV keeps to a higher one [m]
 
     # --- priority rules (improved planner) -----------------------------------------------------

@@ -431,3 +431,21 @@ def test_navigation_refreshes_are_spread_over_the_fleet_by_agent():
         offsets.append(planner.nav.refresh_offset_s)
     assert offsets[0] == offsets[3] and len(set(offsets)) == 3
     assert all(0.0 <= o < 2.0 for o in offsets)
+
+
+def test_inside_a_stale_neighbours_region_no_sample_drives_at_it():
+    """A blackout: the neighbour's last state is 0.9 s old, so its region (a disc growing at
+    v_max) holds every sample. Clamped distances tied them all and the least-bad rule let the
+    AGV drive straight at the neighbour's last position (random-5-7 + dropout)."""
+    from agv_agent.planner.multi_agv import ReachRegionCritic
+    p = PlannerParams()
+    crit = ReachRegionCritic(ROBOT, p.reach_time, p.agv_margin, p.stale_after_s, p.yield_margin)
+    nb = T.NeighbourState("other", (0.0, 0.0, 0.0), 0.0, 0.3, (0.0, 0.1, -0.3, 0.6),
+                          ROBOT.radius, 6, T.RETREATING, (9.0, 9.0), 0.9)
+    pose = np.array([0.8, 0.0, math.pi])            # 0.4 m gap, facing the neighbour
+    v, w = np.array([0.4, 0.2, 0.0, 0.2]), np.array([0.0, 0.0, 0.0, 3.0])
+    cand = Candidates(v, w, rollout(pose, v, w, 0.1, 30), 0.1)
+    ctx = ctx_at(pose, agent_id="low", priority=2, neighbours=[nb])
+    crit.prepare(ctx, cand)
+    bad = crit.illegal(ctx, cand)["agv_reach"].tolist()
+    assert bad[0] and bad[1] and not bad[2]     # driving at it is out, standing still is in
