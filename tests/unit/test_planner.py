@@ -175,7 +175,7 @@ def test_stale_information_grows_the_region():
         nb = neighbour((0.0, 0.0, 0.0), v=0.5, age=age)
         region = ReachRegion.from_neighbour(nb, stale_after_s=0.5, v_max=ROBOT.v_max)
         d.append(float(region.distance(pt_x, pt_y, tau + age)[0, 0]))
-    assert d[0] > d[1] > d[2] > d[3] == 0.0
+    assert d[0] > d[1] > d[2] > d[3] and d[3] < 0.0      # at 1.5 s the point is inside
     behind = ReachRegion.from_neighbour(neighbour((0, 0, 0), v=0.5, age=0.6), 0.5, ROBOT.v_max)
     assert behind.disc                                # stale: direction no longer trusted
 
