@@ -23,7 +23,10 @@ Deviations from the paper, and why:
   control history inside V_d (tests check it), is tighter than the triangle, and the per-time
   check lets an AGV pass behind another. Information of age a is used at tau + a; beyond
   `stale_after_s` the region becomes a disc at max(v_hi, v_max): stale neighbours are treated
-  more conservatively, never forgotten.
+  more conservatively, never forgotten. The growth stops at `stale_cap_s` (3 s): a neighbour
+  unheard for minutes (out of range) would otherwise cover the floor and freeze every AGV that
+  once heard it; it stays a bounded disc at its last position. Inside a region, depth is signed,
+  so when the region holds every sample the least-bad ones are those that back away from it.
 - dist(v, w) for eq 11 is the trajectory's smallest clearance (the same value as the dist score
   before the cap D); trajectories touching an obstacle within the horizon are illegal.
 - heading is evaluated at the trajectory end; a trajectory passing through the goal tolerance
