@@ -23,10 +23,12 @@ Deviations from the paper, and why:
   control history inside V_d (tests check it), is tighter than the triangle, and the per-time
   check lets an AGV pass behind another. Information of age a is used at tau + a; beyond
   `stale_after_s` the region becomes a disc at max(v_hi, v_max): stale neighbours are treated
-  more conservatively, never forgotten. The growth stops at `stale_cap_s` (3 s): a neighbour
-  unheard for minutes (out of range) would otherwise cover the floor and freeze every AGV that
-  once heard it; it stays a bounded disc at its last position. Inside a region, depth is signed,
-  so when the region holds every sample the least-bad ones are those that back away from it.
+  more conservatively. Past `stale_forget_s` (3 s) it gives no hard region any more (it stays
+  in hide): the disc, by then >= v_max * 3 s across, says nothing about where the neighbour is,
+  and kept at its last position it would be a phantom wall (an AGV that left radio range
+  stays there for ever); the camera map shows a real one. Before that, depth inside a region
+  is signed, so when the region holds every sample (a blackout) the least-bad samples are those
+  that back away from the neighbour's last position.
 - dist(v, w) for eq 11 is the trajectory's smallest clearance (the same value as the dist score
   before the cap D); trajectories touching an obstacle within the horizon are illegal.
 - heading is evaluated at the trajectory end; a trajectory passing through the goal tolerance

@@ -176,7 +176,7 @@ class ImprovedPlanner(DwaPlanner):
             HideCritic(params.hide_weight, params.hide_time, params.hide_constant,
                        params.hide_predict_neighbours),
             ReachRegionCritic(robot, params.reach_time, params.agv_margin, params.stale_after_s,
-                              params.yield_margin, params.stale_cap_s),
+                              params.yield_margin, params.stale_forget_s),
         ]
         super().__init__(params, robot, critics)
         self.rules = PriorityRules(params, robot)

@@ -152,14 +152,15 @@ class ReachRegionCritic(Critic):
     name = "agv_reach"
 
     def __init__(self, robot: RobotParams, reach_time: float, margin: float,
-                 stale_after_s: float, yield_margin: float = 0.0, stale_cap_s: float = 3.0):
+                 stale_after_s: float, yield_margin: float = 0.0,
+                 stale_forget_s: float = 3.0):
         super().__init__(0.0)
         self.robot = robot
         self.reach_time = reach_time
         self.margin = margin
         self.yield_margin = yield_margin
         self.stale_after_s = stale_after_s
-        self.stale_cap_s = stale_cap_s
+        self.stale_forget_s = stale_forget_s
         self.least_bad_tol = 0.005     # [m]; granted anew each cycle, so kept small
         self.approach_tol = 0.001      # [m]; inside the margin, how much closer a sample may get
         self.mask = None
@@ -172,12 +173,12 @@ class ReachRegionCritic(Critic):
         for nb in ctx.neighbours:
             region = ReachRegion.from_neighbour(nb, self.stale_after_s, self.robot.v_max)
             d_s = neighbour_distance(ctx, nb)
-            # The region grows with the age of the information, but not for ever: a neighbour
-            # unheard for minutes (out of range) would otherwise cover the whole floor and
-            # freeze everyone who ever heard it; past the cap it stays a bounded disc at its
-            # last position, as conservative as a 3 s blackout
-            age = min(nb.age_s, self.stale_cap_s)
-            if d_s > ctx.sense_range + region.v_reach * age:
+            # The region grows with the age of the information, up to stale_forget_s: beyond
+            # it the disc (>= v_max * 3 s across) says nothing any more about where the
+            # neighbour is, and held at its last position it would be a phantom wall (an AGV
+            # that left radio range stays there for ever); the camera map sees a real one
+            age = nb.age_s
+            if age > self.stale_forget_s or d_s > ctx.sense_range + region.v_reach * age:
                 continue
             need = self.robot.radius + nb.radius + self.margin
             if nb.mode not in PASSIVE and goes_first(nb.priority, nb.id, ctx.priority,

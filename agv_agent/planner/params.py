@@ -47,7 +47,7 @@ class PlannerParams:
     reach_time: float = 1.0          # "next interval" of the neighbour's reachable region [s]
     agv_margin: float = 0.05         # extra gap kept to the inflated reachable region [m]
     stale_after_s: float = 0.5       # older neighbour info -> full-disc region at max speed [s]
-    stale_cap_s: float = 3.0         # the region stops growing at this information age [s]
+    stale_forget_s: float = 3.0      # older neighbour info gives no hard region any more [s]
     yield_margin: float = 0.15       # extra gap a lower-priority AGV keeps to a higher one [m]
 
     # --- priority rules (improved planner) -----------------------------------------------------
