@@ -217,8 +217,8 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--phases", choices=("staggered", "aligned"), default=None,
                    help="with --realtime: the agents' control phases (default staggered)")
     p.add_argument("--profile", action="store_true",
-                   help="every agent writes a cProfile of its control loop to "
-                        "OUT/profile/ID.prof (read with `python -m pstats`)")
+                   help="the world and every agent write a cProfile (thread CPU time) of "
+                        "their loops to OUT/profile/NAME.prof (read with `python -m pstats`)")
     _add_kind_flags(p)
     p.set_defaults(func=cmd_run)
 
