@@ -268,14 +268,7 @@ class PriorityRules:
         if done:
             self.make_way = None
             return None
-        d = math.hypot(m.target[0] - ctx.pose[0], m.target[1] - ctx.pose[1])
-        if m.waiting or d <= self.robot.goal_tolerance:
-            m.waiting = True
-            return Decision(mode=T.YIELDING, v_cap=0.0, goal=m.target, hold=abs(ctx.v) < 0.05)
-        err = wrap_angle(math.atan2(m.target[1] - ctx.pose[1], m.target[0] - ctx.pose[0])
-                         - ctx.pose[2])
-        return Decision(mode=T.RETREATING, v_cap=self.robot.v_max * max(math.cos(err), 0.0),
-                        goal=m.target)
+        return self._drive_out(ctx, m)
 
     def continue_retreat(self, ctx) -> Decision | None:
         r = self.retreat
@@ -291,15 +284,20 @@ class PriorityRules:
             return None
         if r.target is None:
             return Decision(mode=T.YIELDING, v_cap=0.0, hold=abs(ctx.v) < 0.05)
-        d = math.hypot(r.target[0] - ctx.pose[0], r.target[1] - ctx.pose[1])
-        if r.waiting or d <= self.robot.goal_tolerance:
-            r.waiting = True
-            return Decision(mode=T.YIELDING, v_cap=0.0, goal=r.target, hold=abs(ctx.v) < 0.05)
-        # turn in place first, then drive out
-        err = wrap_angle(math.atan2(r.target[1] - ctx.pose[1], r.target[0] - ctx.pose[0])
+        return self._drive_out(ctx, r)
+
+    def _drive_out(self, ctx, move) -> Decision:
+        """Make-way and retreat alike: drive to `move.target` (turning in place first), then
+        wait there until the conflict is over."""
+        d = math.hypot(move.target[0] - ctx.pose[0], move.target[1] - ctx.pose[1])
+        if move.waiting or d <= self.robot.goal_tolerance:
+            move.waiting = True
+            return Decision(mode=T.YIELDING, v_cap=0.0, goal=move.target,
+                            hold=abs(ctx.v) < 0.05)
+        err = wrap_angle(math.atan2(move.target[1] - ctx.pose[1], move.target[0] - ctx.pose[0])
                          - ctx.pose[2])
         return Decision(mode=T.RETREATING, v_cap=self.robot.v_max * max(math.cos(err), 0.0),
-                        goal=r.target)
+                        goal=move.target)
 
     def crossing(self, ctx) -> Decision:
         """Rule (a): slow down to stop before the crossing point of a higher AGV's way."""
