@@ -207,11 +207,17 @@ class ReachRegionCritic(Critic):
                 # tolerance above is granted anew each cycle relative to the best sample, so
                 # a blocked AGV crept sideways into a stopped one by ~3 mm/s until they
                 # touched (random-6-36). Turning in place never approaches.
-                gap = d_s - self.robot.radius - nb.radius
+                # Down to half the margin a sample may still come closer (as the obstacle
+                # critic allows): without that slack an AGV stopped just inside the margin of
+                # a dead one could only turn in place, and the heading term kept it facing
+                # through it for ever.
+                radii = self.robot.radius + nb.radius
+                gap = d_s - radii
+                floor = 0.5 * self.margin
                 if gap < self.margin:
                     sep = np.hypot(cand.traj[:, :, 0] - nb.pose[0],
-                                   cand.traj[:, :, 1] - nb.pose[1]).min(axis=1)
-                    bad |= sep < d_s - self.approach_tol
+                                   cand.traj[:, :, 1] - nb.pose[1]).min(axis=1) - radii
+                    bad |= sep < (floor if gap >= floor else gap - self.approach_tol)
             else:
                 bad |= depth > 0.0
         self.mask = bad
