@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import zenoh
 
-from agv_agent import protocol
+from agv_agent import latency, protocol
 from agv_agent.brain import AgentBrain, percentile
 from agv_agent.link import LinkLayer
 from agv_agent.protocol import DropCounter, Keys
@@ -75,6 +75,7 @@ class AgentNode:
         self._count_lock = threading.Lock()
         self.msgs_in = 0
         self.latency_ms: deque = deque(maxlen=20_000)
+        self.latency_hist = latency.new_counts()   # every delivery, for the fleet's pooled p99
         self.cpu_ms: deque = deque(maxlen=20_000)
         self.missed_cycles = 0
 
@@ -96,7 +97,10 @@ class AgentNode:
         if msg is None:
             return
         if "stamp_ns" in msg and not msg.get("hello"):   # transport latency, publish -> here
-            self.latency_ms.append((time.time_ns() - msg["stamp_ns"]) / 1e6)
+            ms = (time.time_ns() - msg["stamp_ns"]) / 1e6
+            with self._count_lock:
+                self.latency_ms.append(ms)
+                latency.add(self.latency_hist, ms)
         if self.keys.agent_of(sample.key_expr) != msg["id"]:
             self.drops.dropped["state_id_mismatch"] += 1   # a state must come from its own key
             return
@@ -340,20 +344,23 @@ class AgentNode:
         counters.update(self._runtime_counters())
         for key, n in self.drops.dropped.items():
             counters[f"dropped_{key}"] = n
+        with self._count_lock:
+            hist = list(self.latency_hist)
         pub.put(protocol.encode("stats", id=self.opts.agent_id,
                                 tick=self.last_tick if tick is None else tick,
                                 t=self.last_t if t is None else t, counters=counters,
-                                final=final))
+                                latency_hist=hist, final=final))
 
     def _runtime_counters(self) -> dict:
         pct = percentile
         with self._count_lock:
             msgs_in = self.msgs_in
+            lat = list(self.latency_ms)
         return {
             "msgs_in": msgs_in, "missed_cycles": self.missed_cycles,
             "cpu_ms_p50": pct(self.cpu_ms, 50), "cpu_ms_p99": pct(self.cpu_ms, 99),
-            "latency_ms_p50": pct(self.latency_ms, 50),
-            "latency_ms_p99": pct(self.latency_ms, 99),
+            "latency_ms_p50": pct(lat, 50),
+            "latency_ms_p99": pct(lat, 99),
             "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
             "state_subscriptions": len(self.state_subs),
         }

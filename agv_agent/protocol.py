@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 
 import msgpack
 
+from agv_agent import latency
+
 SCHEMA_VERSION = 1
 VERSION_KEY = "ver"
 DEFAULT_NS = "agv"
@@ -192,6 +194,8 @@ SCHEMAS: dict[str, dict[str, F]] = {
     "stats": {
         "id": _ID, "tick": _TICK, "t": _TIME,
         "counters": F("map", values=F("float", lo=-1e15, hi=1e15)),
+        # counts of state latencies in agv_agent.latency's bins, so a fleet can pool them
+        "latency_hist": F("ints", required=False, n=latency.N_BINS, lo=0, hi=2**62),
         "final": F("bool", required=False),
     },
     "links": {

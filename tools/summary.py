@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from agv_agent import latency
 from world_sim.geometry import Bounds, obstacle_gap
 from world_sim.scenario import obstacles_from_tables
 
@@ -36,6 +37,7 @@ class _Agent:
     arrived_t: float | None = None
     plan_ms: list = field(default_factory=list)
     stats: dict = field(default_factory=dict)
+    latency_hist: list | None = None    # agv_agent.latency bins of the newest stats
     modes: dict = field(default_factory=dict)   # mode -> cycles spent in it
     xy: list = field(default_factory=list)      # control-rate positions, for the plot
     mode_xy: list = field(default_factory=list)  # (x, y, mode) when not driving
@@ -140,6 +142,7 @@ class SummaryBuilder:
         ag = self.agents.get(s["id"])
         if ag is not None:
             ag.stats = dict(s["counters"])
+            ag.latency_hist = s.get("latency_hist", ag.latency_hist)
 
     # ----------------------------------------------------------------- result
     def summary(self) -> dict:
@@ -163,6 +166,9 @@ class SummaryBuilder:
         times = [a["time_s"] for a in agents.values() if a["time_s"] is not None]
         plan_ms = [x for ag in self.agents.values() for x in ag.plan_ms]
         misses = (self.end or {}).get("deadline_misses") or {}
+        # every state delivery of the fleet in one distribution (the per-agent p99s above are
+        # each agent's own); read at bin upper edges, 6 % apart (agv_agent.latency)
+        pooled = latency.merge(ag.latency_hist for ag in self.agents.values())
         return {
             "scenario": self.meta.get("scenario"),
             "planner": self.planner,
@@ -185,6 +191,8 @@ class SummaryBuilder:
                                      for i, ag in sorted(self.agents.items())},
                 "agents": {i: {k: _r(ag.stats.get(k), 3) for k in RUNTIME_KEYS}
                            for i, ag in sorted(self.agents.items())},
+                "latency_ms_p50_fleet": _r(latency.percentile(pooled, 50), 3),
+                "latency_ms_p99_fleet": _r(latency.percentile(pooled, 99), 3),
                 "world_deadline_misses": {i: int(n) for i, n in sorted(misses.items())},
                 # the world process's CPU time per control period (physics, cameras, radio)
                 "world_cpu_ms_per_tick": _r((self.end or {}).get("cpu_ms_per_tick"), 3),

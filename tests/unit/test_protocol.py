@@ -5,7 +5,7 @@ import msgpack
 import numpy as np
 import pytest
 
-from agv_agent import protocol
+from agv_agent import latency, protocol
 from agv_agent.protocol import SCHEMA_VERSION, VERSION_KEY, DropCounter, Keys
 
 GOOD = {
@@ -17,7 +17,8 @@ GOOD = {
                   goal=[0.0, 0.0], plan_ms=1.2),
     "plan": dict(id="agv1", tick=3, t=0.3, traj=[[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]],
                  scores={"heading": [0.1, 0.2]}, rejected={"v_a": 3}),
-    "stats": dict(id="agv1", tick=3, t=0.3, counters={"cycles": 3.0}),
+    "stats": dict(id="agv1", tick=3, t=0.3, counters={"cycles": 3.0},
+                  latency_hist=[0] * latency.N_BINS),
     "links": dict(tick=1, t=0.1, hear={"agv1": {"agv2": [0.3, 100.0]}}),
     "events": dict(tick=1, t=0.1, kind="collision", a="agv1", b="obstacle", xy=[1.0, 1.0]),
     "truth": dict(tick=1, t=0.1, agents={"agv1": [0.0, 0.0, 0.0, 0.0, 0.0]},
@@ -103,3 +104,12 @@ def test_keys_are_built_and_parsed_in_one_place():
     assert k.message_type(k.sense("agv1")) == "sense"
     assert k.message_type(k.truth) == "truth"
     assert k.message_type("other/sim/truth") is None
+
+
+def test_a_latency_histogram_of_the_wrong_size_or_sign_is_dropped():
+    drops = DropCounter()
+    for hist in ([1, 2, 3], [-1] * latency.N_BINS, [0.5] * latency.N_BINS):
+        payload = msgpack.packb({**GOOD["stats"], "latency_hist": hist,
+                                 VERSION_KEY: SCHEMA_VERSION})
+        assert protocol.decode("stats", payload, drops) is None
+    assert drops.total() == 3

@@ -8,8 +8,10 @@ msgs_in_per_agent_s, latency_ms_p99, ...}, ...]}:
   agents' p50 and the largest p99;
 - rss_mb: peak resident memory of the largest agent process;
 - msgs_in_per_agent_s: messages an agent receives per sim second (mean over agents);
-- latency_ms_p99: state latency from a neighbour's publish to this agent's planner (largest
-  agent p99; wall clocks of one machine);
+- latency_ms_p99: state latency from a neighbour's publish to the receiving agent's planner,
+  the p99 over every delivery in the fleet (pooled histograms, agv_agent.latency: read at the
+  upper edge of a 6 % bin); latency_ms_p99_worst_agent: the largest of the agents' own p99s
+  (one machine's wall clock, so no clock offset);
 - world_cpu_ms_per_tick: the world process's CPU time per control period;
 - steal_ms, steal_stalls: CPU time stolen from this (virtual) machine by its host during the
   run, and the 100 ms windows with >= 50 ms stolen: every process stalls in those, whatever
@@ -125,8 +127,9 @@ def run(args) -> dict:
             "cycle_ms_p99": round(float(max(col("cpu_ms_p99"))), 3),
             "rss_mb": round(float(max(col("rss_mb"))), 1),
             "msgs_in_per_agent_s": round(float(np.mean(col("msgs_in"))) / sim, 1),
-            "latency_ms_p99": round(float(max(col("latency_ms_p99"))), 3),
-            "latency_ms_p50": round(float(np.median(col("latency_ms_p50"))), 3),
+            "latency_ms_p99": s["timing"].get("latency_ms_p99_fleet"),
+            "latency_ms_p50": s["timing"].get("latency_ms_p50_fleet"),
+            "latency_ms_p99_worst_agent": round(float(max(col("latency_ms_p99"))), 3),
             "state_subscriptions_mean": round(float(np.mean(col("state_subscriptions"))), 2),
             "world_cpu_ms_per_tick": s["timing"].get("world_cpu_ms_per_tick"),
             # CPU time the hypervisor took from this VM during the run, and the 100 ms windows
