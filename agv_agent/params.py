@@ -82,7 +82,10 @@ def from_table(cls, table: dict | None, path: str, base=None):
             known = ", ".join(sorted(names))
             raise ParamError(f"{path}.{key}" if path else key, f"unknown key (known: {known})")
         values[key] = _coerce(hints[key], value, f"{path}.{key}" if path else key)
-    obj = dataclasses.replace(base, **values) if base is not None else cls(**values)
+    try:  # a dataclass may check its values in __post_init__ (MpcParams, CameraParams, ...)
+        obj = dataclasses.replace(base, **values) if base is not None else cls(**values)
+    except ValueError as exc:
+        raise ParamError(path, str(exc)) from None
     check = getattr(obj, "validate", None)
     if callable(check):
         try:

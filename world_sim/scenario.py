@@ -152,9 +152,9 @@ def _check_keys(source, path, table, allowed):
 
 def _section(source, path, name, table, base_kind, base_params):
     """A [planner]/[tracker]/[mapping]/[camera] table -> (kind, params object)."""
+    if table is not None and not isinstance(table, dict):
+        raise _err(source, path, f"expected a table, got {table!r}")
     table = dict(table or {})
-    if not isinstance(table, dict):
-        raise _err(source, path, "expected a table")
     kind = base_kind
     if name in SECTION_KINDS and "kind" in table:
         kind = table.pop("kind")
@@ -230,18 +230,24 @@ def _fault(source, path, t, ids):
     if kind not in FAULT_KINDS or kind == "clear":
         raise _err(source, f"{path}.kind", f"{kind!r} is not one of "
                    f"{', '.join(k for k in FAULT_KINDS if k != 'clear')}")
+    for key in ("agents", "groups", "pairs"):
+        value = t.get(key, [])
+        if not isinstance(value, list) or (key != "agents" and not all(
+                isinstance(v, list) for v in value)):
+            want = "a list of agent ids" if key == "agents" else "a list of lists of agent ids"
+            raise _err(source, f"{path}.{key}", f"expected {want}, got {value!r}")
     agents = tuple(t.get("agents", ()))
     for i, a in enumerate(agents):
-        if a not in ids:
+        if not isinstance(a, str) or a not in ids:
             raise _err(source, f"{path}.agents[{i}]", f"no agent {a!r} in this scenario")
     groups = tuple(tuple(g) for g in t.get("groups", ()))
     pairs = tuple(tuple(p) for p in t.get("pairs", ()))
     for gi, g in enumerate(groups):
         for a in g:
-            if a not in ids:
+            if not isinstance(a, str) or a not in ids:
                 raise _err(source, f"{path}.groups[{gi}]", f"no agent {a!r} in this scenario")
     for pi, p in enumerate(pairs):
-        if len(p) != 2 or any(a not in ids for a in p):
+        if len(p) != 2 or any(not isinstance(a, str) or a not in ids for a in p):
             raise _err(source, f"{path}.pairs[{pi}]", "expected [sender, receiver] agent ids")
     if kind == "partition" and len(groups) < 2:
         raise _err(source, f"{path}.groups", "a partition needs at least two groups")

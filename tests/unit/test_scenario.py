@@ -56,6 +56,22 @@ def test_yaw_defaults_to_facing_the_goal(tmp_path):
     assert math.isclose(sc.agents[0].start[2], math.pi / 4)
 
 
+# Each of these used to escape as a TypeError/ValueError (a traceback from `agv-fleet run`).
+WRONG_SHAPES = [
+    (lambda s: 'planner = "fast"\n' + s, "planner"),
+    (lambda s: s + "tracker = 5\n", "agents[0].tracker"),
+    (lambda s: s + "\n[tracker]\nhorizon = 5\ncontrol_horizon = 6\n", "tracker"),
+    (lambda s: s + "\n[camera]\nwidth = 0\n", "camera"),
+    (lambda s: s + '\n[[faults]]\nat = 1.0\nkind = "blackout"\nagents = 5\n',
+     "faults[0].agents"),
+    (lambda s: s + '\n[[faults]]\nat = 1.0\nkind = "partition"\ngroups = [5, 6]\n',
+     "faults[0].groups"),
+    (lambda s: s + '\n[[faults]]\nat = 1.0\nkind = "drop"\npairs = [5]\n', "faults[0].pairs"),
+    (lambda s: s + '\n[[faults]]\nat = 1.0\nkind = "blackout"\nagents = [[1]]\n',
+     "faults[0].agents[0]"),
+]
+
+
 @pytest.mark.parametrize("edit, key", [
     (lambda s: "bogus = 1\n" + s, "bogus"),
     (lambda s: s + "bogus = 1\n", "agents[0].bogus"),
@@ -74,6 +90,8 @@ def test_yaw_defaults_to_facing_the_goal(tmp_path):
     (lambda s: s.replace('id = "a1"', 'id = "a/1"'), "agents[0].id"),
     (lambda s: s + '\n[[faults]]\nat = 1.0\nkind = "blackout"\nagents = ["nobody"]\n',
      "faults[0].agents[0]"),
+    # wrong types and values that a parameter class checks in __post_init__
+    *WRONG_SHAPES,
 ])
 def test_bad_input_names_file_and_key(tmp_path, edit, key):
     with pytest.raises(ScenarioError) as exc:
@@ -101,3 +119,17 @@ def test_per_agent_section_override(tmp_path):
     text = BASE.replace('goal = [9.0, 9.0]', 'goal = [9.0, 9.0]\ntracker = {kind = "none"}')
     sc = _load(tmp_path, text)
     assert sc.agents[0].kinds["tracker"] == "none"
+
+
+@pytest.mark.parametrize("edit, key", WRONG_SHAPES)
+def test_cli_bad_scenario_exits_2_with_one_line(tmp_path, capsys, edit, key):
+    from agv_tools.cli import main
+
+    p = tmp_path / "bad.toml"
+    p.write_text(edit(BASE))
+    with pytest.raises(SystemExit) as exc:      # refused before any process is started
+        main(["run", str(p), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "Traceback" not in err
+    assert err.count("\n") == 1 and f"bad.toml: {key}:" in err
+    assert not (tmp_path / "out").exists()
