@@ -134,6 +134,8 @@ class AgentNode:
                 else:
                     raise ConfigError(reply.err.payload.to_bytes().decode(errors="replace"))
             self.stop.wait(0.2)
+        if self.stop.is_set():
+            return {}     # SIGINT/SIGTERM while looking for the world: run() exits 0
         raise TimeoutError(f"no world answered {key} within {self.opts.config_timeout_s:.0f} s "
                            "(is the world running, and do --connect/--ns match?)")
 
