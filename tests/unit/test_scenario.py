@@ -45,6 +45,43 @@ def test_paper_coordinates_are_exact():
     assert [a.goal for a in sc.agents] == [(0, 0), (4, 0), (2, 0)]
 
 
+def test_paper_corridor_and_crossroad_coordinates_are_exact():
+    # Section 6, fig 4 and fig 5 of the paper, as listed there (obstacles: discs of r 0.5)
+    sc = load_scenario("paper-corridor")
+    assert sorted(o.center for o in sc.obstacles) == sorted(
+        [(3, 3.75), (3, 6.25), (4, 3.75), (4, 6.25), (6, 3.75), (6, 6.25)])
+    assert [(a.start[:2], a.goal) for a in sc.agents] == [((7, 5.5), (0, 4.5)),
+                                                          ((0, 4.5), (7.5, 5.5))]
+    sc = load_scenario("paper-crossroad")
+    assert sorted(o.center for o in sc.obstacles) == sorted(
+        [(3, 3.75), (3, 6.25), (4, 2.75), (4, 3.75), (4, 6.25), (4, 7.25), (6, 2.75),
+         (6, 3.75), (6, 6.25), (6, 7.25), (7, 3.75), (7, 6.25)])
+    assert [(a.start[:2], a.goal) for a in sc.agents] == [((5, 8), (1, 4.5)),
+                                                          ((2, 4.5), (8.5, 5.5))]
+    for name in ("paper-corridor", "paper-crossroad"):
+        assert all(o.radius == 0.5 for o in load_scenario(name).obstacles)
+
+
+@pytest.mark.parametrize("name, lanes", [
+    ("corridor-single-lane", {"corridor": ((4.5, 4.25), (4.5, 5.75))}),
+    ("crossroad-single-lane", {"vertical": ((4.5, 3.25), (5.5, 3.25)),
+                               "horizontal": ((3.0, 4.25), (3.0, 5.75)),
+                               "top": ((3.5, 7.75), (3.5, 8.5))}),
+])
+def test_single_lane_variants_lanes_fit_one_agv_at_most(name, lanes):
+    # Each lane is measured between the box faces (or a face and the bounds) that form it:
+    # both edges lie on an obstacle or the world boundary, and the free width between them is
+    # less than two AGV diameters (no passing side by side).
+    sc = load_scenario(name)
+    for lane, (p, q) in lanes.items():
+        for x, y in (p, q):
+            gaps = [float(o.gap(x, y, 0.0)) for o in sc.obstacles] + [sc.bounds.gap(x, y, 0.0)]
+            assert min(abs(g) for g in gaps) < 1e-9, (lane, (x, y))   # an edge of the lane
+        width = max(abs(q[0] - p[0]), abs(q[1] - p[1]))
+        for a in sc.agents:
+            assert width < 4 * a.robot.radius, (lane, width, a.id)
+
+
 def test_single_lane_variants_cannot_fit_two_agvs_side_by_side():
     sc = load_scenario("corridor-single-lane")
     width = 5.75 - 4.25
