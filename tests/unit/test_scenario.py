@@ -45,6 +45,43 @@ def test_paper_coordinates_are_exact():
     assert [a.goal for a in sc.agents] == [(0, 0), (4, 0), (2, 0)]
 
 
+def test_paper_corridor_and_crossroad_coordinates_are_exact():
+    # Section 6, fig 4 and fig 5 of the paper, as listed there (obstacles: discs of r 0.5)
+    sc = load_scenario("paper-corridor")
+    assert sorted(o.center for o in sc.obstacles) == sorted(
+        [(3, 3.75), (3, 6.25), (4, 3.75), (4, 6.25), (6, 3.75), (6, 6.25)])
+    assert [(a.start[:2], a.goal) for a in sc.agents] == [((7, 5.5), (0, 4.5)),
+                                                          ((0, 4.5), (7.5, 5.5))]
+    sc = load_scenario("paper-crossroad")
+    assert sorted(o.center for o in sc.obstacles) == sorted(
+        [(3, 3.75), (3, 6.25), (4, 2.75), (4, 3.75), (4, 6.25), (4, 7.25), (6, 2.75),
+         (6, 3.75), (6, 6.25), (6, 7.25), (7, 3.75), (7, 6.25)])
+    assert [(a.start[:2], a.goal) for a in sc.agents] == [((5, 8), (1, 4.5)),
+                                                          ((2, 4.5), (8.5, 5.5))]
+    for name in ("paper-corridor", "paper-crossroad"):
+        assert all(o.radius == 0.5 for o in load_scenario(name).obstacles)
+
+
+@pytest.mark.parametrize("name, lanes", [
+    ("corridor-single-lane", {"corridor": ((4.5, 4.25), (4.5, 5.75))}),
+    ("crossroad-single-lane", {"vertical": ((4.5, 3.25), (5.5, 3.25)),
+                               "horizontal": ((3.0, 4.25), (3.0, 5.75)),
+                               "top": ((3.5, 7.75), (3.5, 8.5))}),
+])
+def test_single_lane_variants_lanes_fit_one_agv_at_most(name, lanes):
+    # Each lane is measured between the box faces (or a face and the bounds) that form it:
+    # both edges lie on an obstacle or the world boundary, and the free width between them is
+    # less than two AGV diameters (no passing side by side).
+    sc = load_scenario(name)
+    for lane, (p, q) in lanes.items():
+        for x, y in (p, q):
+            gaps = [float(o.gap(x, y, 0.0)) for o in sc.obstacles] + [sc.bounds.gap(x, y, 0.0)]
+            assert min(abs(g) for g in gaps) < 1e-9, (lane, (x, y))   # an edge of the lane
+        width = max(abs(q[0] - p[0]), abs(q[1] - p[1]))
+        for a in sc.agents:
+            assert width < 4 * a.robot.radius, (lane, width, a.id)
+
+
 def test_single_lane_variants_cannot_fit_two_agvs_side_by_side():
     sc = load_scenario("corridor-single-lane")
     width = 5.75 - 4.25
@@ -54,6 +91,22 @@ def test_single_lane_variants_cannot_fit_two_agvs_side_by_side():
 def test_yaw_defaults_to_facing_the_goal(tmp_path):
     sc = _load(tmp_path, BASE)
     assert math.isclose(sc.agents[0].start[2], math.pi / 4)
+
+
+# Each of these used to escape as a TypeError/ValueError (a traceback from `agv-fleet run`).
+WRONG_SHAPES = [
+    (lambda s: 'planner = "fast"\n' + s, "planner"),
+    (lambda s: s + "tracker = 5\n", "agents[0].tracker"),
+    (lambda s: s + "\n[tracker]\nhorizon = 5\ncontrol_horizon = 6\n", "tracker"),
+    (lambda s: s + "\n[camera]\nwidth = 0\n", "camera"),
+    (lambda s: s + '\n[[faults]]\nat = 1.0\nkind = "blackout"\nagents = 5\n',
+     "faults[0].agents"),
+    (lambda s: s + '\n[[faults]]\nat = 1.0\nkind = "partition"\ngroups = [5, 6]\n',
+     "faults[0].groups"),
+    (lambda s: s + '\n[[faults]]\nat = 1.0\nkind = "drop"\npairs = [5]\n', "faults[0].pairs"),
+    (lambda s: s + '\n[[faults]]\nat = 1.0\nkind = "blackout"\nagents = [[1]]\n',
+     "faults[0].agents[0]"),
+]
 
 
 @pytest.mark.parametrize("edit, key", [
@@ -74,6 +127,8 @@ def test_yaw_defaults_to_facing_the_goal(tmp_path):
     (lambda s: s.replace('id = "a1"', 'id = "a/1"'), "agents[0].id"),
     (lambda s: s + '\n[[faults]]\nat = 1.0\nkind = "blackout"\nagents = ["nobody"]\n',
      "faults[0].agents[0]"),
+    # wrong types and values that a parameter class checks in __post_init__
+    *WRONG_SHAPES,
 ])
 def test_bad_input_names_file_and_key(tmp_path, edit, key):
     with pytest.raises(ScenarioError) as exc:
@@ -101,3 +156,17 @@ def test_per_agent_section_override(tmp_path):
     text = BASE.replace('goal = [9.0, 9.0]', 'goal = [9.0, 9.0]\ntracker = {kind = "none"}')
     sc = _load(tmp_path, text)
     assert sc.agents[0].kinds["tracker"] == "none"
+
+
+@pytest.mark.parametrize("edit, key", WRONG_SHAPES)
+def test_cli_bad_scenario_exits_2_with_one_line(tmp_path, capsys, edit, key):
+    from agv_tools.cli import main
+
+    p = tmp_path / "bad.toml"
+    p.write_text(edit(BASE))
+    with pytest.raises(SystemExit) as exc:      # refused before any process is started
+        main(["run", str(p), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "Traceback" not in err
+    assert err.count("\n") == 1 and f"bad.toml: {key}:" in err
+    assert not (tmp_path / "out").exists()
