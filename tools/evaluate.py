@@ -1,6 +1,7 @@
 """Batch evaluation: many fleet runs, in parallel within the machine's cores.
 
   agv-fleet eval paper   [--seeds 0-4]          baseline vs improved on the paper's scenarios
+                         [--trackers none,mpc]  ... and/or DWA-direct vs DWA + MPC
   agv-fleet eval tracker [--seeds 0-4]          DWA-direct vs DWA + MPC (improved planner)
   agv-fleet eval random  --n 50 --agents 4-8    seeded random pillar fields, crossing goals
   agv-fleet eval dropout [--n 10]               paper + random suites with 30 % loss, blackouts
@@ -39,6 +40,9 @@ class Job:
     map: str | None = None
 
 
+_TRACKER_LABEL = {"none": "direct", "mpc": "mpc"}   # how the paper table names a tracker
+
+
 def _range(text: str) -> list[int]:
     a, _, b = text.partition("-")
     return list(range(int(a), int(b or a) + 1))
@@ -59,6 +63,9 @@ def add_arguments(parser) -> None:
                         help="runs at once (default: cores / 2, at least 1)")
     parser.add_argument("--planners", default="baseline,improved",
                         help="paper/random: planners to compare")
+    parser.add_argument("--trackers", default=None,
+                        help="paper: trackers to compare, e.g. none,mpc (default: the "
+                             "scenario's, mpc)")
 
 
 def jobs_for(args, out: Path) -> list[Job]:
@@ -67,15 +74,19 @@ def jobs_for(args, out: Path) -> list[Job]:
     planners = args.planners.split(",")
     jobs = []
     if args.suite == "paper":
+        trackers = args.trackers.split(",") if getattr(args, "trackers", None) else [None]
         for sc in PAPER:
             for seed in _range(args.seeds):
                 for p in planners:
-                    jobs.append(Job(sc, sc, seed, p, planner=p, map=args.map_kind))
+                    for tr in trackers:
+                        variant = p if tr is None else f"{p}+{_TRACKER_LABEL.get(tr, tr)}"
+                        jobs.append(Job(sc, sc, seed, variant, planner=p, tracker=tr,
+                                        map=args.map_kind))
     elif args.suite == "tracker":
         for sc in PAPER:
             for seed in _range(args.seeds):
                 for tr in ("none", "mpc"):
-                    jobs.append(Job(sc, sc, seed, f"dwa+{tr}" if tr == "mpc" else "dwa-direct",
+                    jobs.append(Job(sc, sc, seed, "dwa+mpc" if tr == "mpc" else "dwa-direct",
                                     planner="improved", tracker=tr, map=args.map_kind))
     elif args.suite == "warehouse":
         from world_sim.warehouse import warehouse
