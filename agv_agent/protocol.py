@@ -261,7 +261,7 @@ _ROW_TYPES = frozenset((list, tuple))
 def _check(spec: F, value, path: str):
     k = spec.kind
     if k == "any":
-        return value
+        return _free_form(value, path)
     if k == "bool":
         if not isinstance(value, bool):
             raise ProtocolError(f"{path}: expected bool")
@@ -309,9 +309,30 @@ def _check(spec: F, value, path: str):
         for key, val in value.items():
             if not isinstance(key, str) or len(key) > _MAX_ID_LEN:
                 raise ProtocolError(f"{path}: bad key")
-            out[key] = _check(spec.values, val, f"{path}.{key}") if spec.values else val
+            out[key] = _check(spec.values, val, f"{path}.{key}") if spec.values \
+                else _free_form(val, f"{path}.{key}")
         return out
     raise ProtocolError(f"{path}: unknown schema kind {k}")  # pragma: no cover - schema bug
+
+
+_MAX_DEPTH = 16     # nesting of a free-form field (config sections, event details)
+
+
+def _free_form(value, path: str, depth: int = 0):
+    """A field without a schema (the config's sections, an event's detail) may hold any
+    msgpack tree, but no NaN or infinity anywhere and no deeper than _MAX_DEPTH: every
+    number in it ends up in someone's arithmetic."""
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise ProtocolError(f"{path}: not finite")
+    elif isinstance(value, (list, tuple, dict)):
+        if depth >= _MAX_DEPTH:
+            raise ProtocolError(f"{path}: nested deeper than {_MAX_DEPTH}")
+        items = value.values() if isinstance(value, dict) else value
+        for i, v in enumerate(items):
+            if isinstance(v, (float, list, tuple, dict)):
+                _free_form(v, f"{path}[{i}]", depth + 1)
+    return value
 
 
 def validate(msg_type: str, obj) -> dict:

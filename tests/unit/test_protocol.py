@@ -113,3 +113,24 @@ def test_a_latency_histogram_of_the_wrong_size_or_sign_is_dropped():
                                  VERSION_KEY: SCHEMA_VERSION})
         assert protocol.decode("stats", payload, drops) is None
     assert drops.total() == 3
+
+
+@pytest.mark.parametrize("msg_type, field, value", [
+    ("config", "world", {"seed": 0, "robot": {"v_max": float("nan")}}),
+    ("config", "agent", {"id": "agv1", "start": [0.0, float("inf"), 0.0]}),
+    ("events", "detail", {"reason": "x", "t": [float("-inf")]}),
+    ("faults", "groups", [["agv1"], [float("nan")]]),
+])
+def test_free_form_fields_reject_non_finite_numbers_anywhere(msg_type, field, value):
+    drops = DropCounter()
+    payload = msgpack.packb({**GOOD[msg_type], field: value, VERSION_KEY: SCHEMA_VERSION})
+    assert protocol.decode(msg_type, payload, drops) is None
+    assert drops.total() == 1
+
+
+def test_free_form_fields_reject_absurd_nesting():
+    deep = [0.0]
+    for _ in range(100):
+        deep = [deep]
+    payload = msgpack.packb({**GOOD["events"], "detail": deep, VERSION_KEY: SCHEMA_VERSION})
+    assert protocol.decode("events", payload, DropCounter()) is None
