@@ -4,7 +4,7 @@ One lockstep `agv-fleet run` with every link fault scheduled in its own window, 
 MCAP is checked tick by tick: the world's `sim/links` table, the row in every agent's `sense`,
 the fault_start / fault_end events, and what each agent's link layer makes of the recorded
 states and rows (the agents never timed out waiting for a listed state, so the same inputs
-reached them). A second run gets its faults at runtime from `agv-fleet inject`.
+reached them). Two more runs get their faults at runtime from `agv-fleet inject`.
 """
 import math
 import subprocess
@@ -250,3 +250,62 @@ def test_faults_injected_at_runtime_with_agv_fleet_inject(tmp_path):
                     continue
                 cut = (blackout and "agv2" in (tx, rx)) or (partition and "agv1" in (tx, rx))
                 assert (tx not in table[rx]) == cut, (tick, tx, rx, table)
+
+
+def test_drop_loss_delay_injected_at_runtime_change_exactly_their_links(tmp_path):
+    """The three link faults the runtime test above does not send (drop, loss, delay), each
+    from `agv-fleet inject` into a running fleet: the world's table and every agent's sense row
+    change exactly as issue 6 says, in the windows the world's fault events give."""
+    (tmp_path / "plain.toml").write_text(SCENARIO)
+    out = tmp_path / "out"
+    fleet = subprocess.Popen(cli("run", str(tmp_path / "plain.toml"), "--out", str(out),
+                                 "--quiet", "--map", "prior", "--planner", "baseline",
+                                 "--realtime"),
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "endpoint").exists():        # polling a file the launcher writes
+            assert fleet.poll() is None and time.monotonic() < deadline, fleet.communicate()
+            time.sleep(0.1)
+        for words in (["drop", "--pair", "agv1:agv2"],
+                      ["loss", "--probability", "0.5"],
+                      ["delay", "--delay-ms", "300", "--agents", "agv3"]):
+            p = run("inject", *words, "--duration", "2", "--run", str(out), "--timeout", "60",
+                    timeout=90)
+            assert p.returncode == 0, (words, p.stderr)
+        fleet.wait(timeout=120)
+    finally:
+        if fleet.poll() is None:
+            fleet.kill()
+            fleet.wait()
+    assert fleet.returncode == 0, fleet.stderr.read() if fleet.stderr else ""
+    links, senses, _, events, truth, _ = read_log(out / "fleet.mcap")
+    window = {}
+    for e in events:
+        if e["kind"] in ("fault_start", "fault_end"):
+            window.setdefault(e["detail"]["kind"], []).append((e["kind"], e["tick"]))
+    assert set(window) == {"drop", "loss", "delay"}, window
+    spans = {}
+    for kind, marks in window.items():
+        (s, a), (e, b) = marks
+        assert (s, e) == ("fault_start", "fault_end") and 0 < b - a <= 25, (kind, marks)
+        spans[kind] = (a, b)
+    checked = dict.fromkeys(spans, 0)
+    for tick, table in links.items():
+        on = {k for k, (a, b) in spans.items() if a <= tick < b}
+        for k in on:
+            checked[k] += 1
+        pos = {i: truth[tick][i][:2] for i in IDS}
+        for rx in IDS:
+            expected = {}
+            for tx in IDS:
+                if tx == rx or math.dist(pos[tx], pos[rx]) >= 6.0:
+                    continue
+                if "drop" in on and (tx, rx) == ("agv1", "agv2"):
+                    continue                                  # cut, one way only
+                expected[tx] = [0.5 if "loss" in on else 0.0,
+                                300.0 if "delay" in on and "agv3" in (tx, rx) else 0.0]
+            assert table[rx] == expected, (tick, rx, on, table[rx])
+            if tick in senses[rx]:       # realtime: each agent is sent its row of the table
+                assert senses[rx][tick]["hear"] == expected, (tick, rx, on)
+    assert all(n >= 10 for n in checked.values()), checked    # >= 1 s of each in the log
