@@ -1,13 +1,15 @@
 """Process faults and liveliness over real Zenoh (issue 6): `agv-fleet run` carries out the
-scheduled kill_agent / kill_world faults; the recorded MCAP shows what the world and the agents
-did about it."""
+kill_agent / kill_world faults, scheduled or injected with `agv-fleet inject`; the recorded MCAP
+shows what the world and the agents did about it."""
 import json
 import math
+import subprocess
+import time
 from collections import defaultdict
 
 import pytest
 from agv_tools.recorder import McapLog
-from fleet import run
+from fleet import bus_session, cli, run
 
 pytestmark = pytest.mark.integration
 
@@ -137,3 +139,61 @@ def test_killing_the_world_brakes_the_agents_and_they_exit(tmp_path):
         assert (last["v"], last["w"]) == (0.0, 0.0)
         assert last["tick"] >= last_truth - 1                     # answering its last sense
         assert states[agent][-1]["tick"] <= last["tick"]          # no planning after that
+
+
+def test_kill_agent_and_kill_world_injected_at_runtime(tmp_path):
+    """The same process faults, sent with `agv-fleet inject` into a running realtime fleet:
+    agv2's process is killed and restarted (braked while away, rejoins), then the world is
+    killed (the agents brake and exit)."""
+    (tmp_path / "s.toml").write_text(KILL_WORLD.split("[[faults]]")[0])    # no scheduled fault
+    out = tmp_path / "out"
+    fleet = subprocess.Popen(cli("run", str(tmp_path / "s.toml"), "--out", str(out), "--quiet",
+                                 "--map", "prior", "--planner", "baseline", "--realtime"),
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "endpoint").exists():        # polling a file the launcher writes
+            assert fleet.poll() is None and time.monotonic() < deadline, fleet.communicate()
+            time.sleep(0.1)
+        endpoint = (out / "endpoint").read_text().strip()
+        with bus_session(endpoint) as bus:
+            kill = run("inject", "kill_agent", "--agents", "agv2", "--duration", "2",
+                       "--restart", "--run", str(out), "--timeout", "60", timeout=90)
+            assert kill.returncode == 0, kill.stderr
+            bus.wait_for(lambda b: [e for e in b.events("agent_joined") if e.get("a") == "agv2"],
+                         90, "the restarted agv2 to rejoin")
+        world = run("inject", "kill_world", "--run", str(out), "--timeout", "60", timeout=90)
+        assert world.returncode == 0, world.stderr
+        fleet.wait(timeout=120)
+    finally:
+        if fleet.poll() is None:
+            fleet.kill()
+            fleet.wait()
+    assert fleet.returncode == 0, fleet.stderr.read() if fleet.stderr else ""
+    summary = json.loads((out / "summary.json").read_text())
+    events, truth, cmds, _ = _log(out / "fleet.mcap")
+
+    start = next(e for e in events if e["kind"] == "fault_start"
+                 and e["detail"]["kind"] == "kill_agent")
+    assert start["detail"]["agents"] == ["agv2"] and start["detail"]["restart"] is True
+    lost2 = next(e for e in events if e["kind"] == "agent_lost" and e.get("a") == "agv2")
+    end = next(e for e in events if e["kind"] == "fault_end"
+               and e["detail"]["kind"] == "kill_agent")
+    joined2 = next(e for e in events if e["kind"] == "agent_joined" and e.get("a") == "agv2")
+    assert start["tick"] <= lost2["tick"] and end["tick"] <= joined2["tick"]
+    assert lost2["tick"] < joined2["tick"]
+    by_tick = {m["tick"]: m for m in truth}
+    brake_ticks = math.ceil(0.8 / 1.0 / 0.1) + 2                  # v_max / brake decel + slack
+    down = [by_tick[k] for k in range(lost2["tick"] + brake_ticks, joined2["tick"])
+            if k in by_tick]
+    assert down, "agv2 was not down long enough to check the brake"
+    assert all(m["status"]["agv2"] == "lost" and abs(m["agents"]["agv2"][3]) < 1e-6
+               for m in down)
+
+    assert summary["end_reason"] == "world_killed"
+    assert any(e["kind"] == "fault_start" and e["detail"]["kind"] == "kill_world"
+               for e in events)
+    assert not [e for e in events if e["kind"] == "run_end"]
+    for agent in ("agv1", "agv2"):
+        assert summary["exit_codes"][agent] == 1                  # left after --world-timeout
+        assert (cmds[agent][-1]["v"], cmds[agent][-1]["w"]) == (0.0, 0.0)
