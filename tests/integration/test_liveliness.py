@@ -139,6 +139,18 @@ def test_killing_the_world_brakes_the_agents_and_they_exit(tmp_path):
         assert (last["v"], last["w"]) == (0.0, 0.0)
         assert last["tick"] >= last_truth - 1                     # answering its last sense
         assert states[agent][-1]["tick"] <= last["tick"]          # no planning after that
+    # ... and it braked within one control period after its sense timeout (1 s): the
+    # recorder's receipt times of the world's last sense to it and of its zero command
+    last_sense, last_cmd = {}, {}
+    for m, msg in McapLog(tmp_path / "out" / "fleet.mcap").decoded():
+        if m.msg_type in ("sense", "cmd"):
+            (last_sense if m.msg_type == "sense" else last_cmd)[m.key.split("/")[2]] = \
+                m.publish_time_ns
+    for agent in ("agv1", "agv2"):
+        gap = (last_cmd[agent] - last_sense[agent]) / 1e9
+        # 0.9: the brake, not the normal answer; 1.5: timeout + one period (0.1 s) + 0.4 s of
+        # scheduling slack for a loaded 2-core machine (measured here: 1.00 s and 1.01 s)
+        assert 0.9 <= gap <= 1.5, (agent, gap)
 
 
 def test_kill_agent_and_kill_world_injected_at_runtime(tmp_path):
