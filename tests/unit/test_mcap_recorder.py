@@ -131,6 +131,33 @@ def test_the_writer_flushes_on_its_own_every_interval(tmp_path):
     rec.close()
 
 
+def test_by_default_a_flush_comes_at_least_every_second(tmp_path):
+    """Issue 7: the defaults (`agv-fleet run`'s recorder, `agv-fleet record` without
+    --flush-interval) flush at least every second: what is fed is on disk ~1 s later."""
+    from agv_tools.cli import build_parser
+
+    assert RecorderParams().flush_interval_s <= 1.0
+    words = ["record", str(tmp_path / "x.mcap")]
+    assert build_parser(words).parse_args(words).flush_interval <= 1.0
+    path = tmp_path / "d.mcap"
+    rec = McapRecorder(path)
+    try:
+        assert rec.sync(timeout=10)        # the writer is up; nothing is pending
+        t0 = time.monotonic()
+        sent = feed(rec, 5)
+
+        def on_disk():
+            shutil.copy(path, tmp_path / "snap.mcap")
+            return McapLog(tmp_path / "snap.mcap").counts() == sent
+
+        wait_until(on_disk, timeout=10.0)  # no sync(), no close(): the timer flushed it
+        waited = time.monotonic() - t0
+        # 1 s interval + 0.5 s of scheduling slack on a loaded 2-core machine
+        assert waited <= 1.5, waited
+    finally:
+        rec.close()
+
+
 @pytest.mark.parametrize("fraction", [0.05, 0.3, 0.5, 0.77, 0.99])
 def test_a_file_cut_anywhere_reads_as_a_prefix(tmp_path, fraction):
     path = tmp_path / "full.mcap"
