@@ -50,6 +50,7 @@ class SummaryBuilder:
     events: list = field(default_factory=list)
     min_sep: float = math.inf
     end: dict | None = None
+    world_killed: bool = False   # a kill_world fault started: no run_end will come
     t: float = 0.0
     obstacles: list = field(default_factory=list)
     bounds: Bounds | None = None
@@ -75,6 +76,8 @@ class SummaryBuilder:
                 ag.arrived_t = e["t"]
         elif kind == "run_end":
             self.end = {"t": e["t"], **(e.get("detail") or {})}
+        elif kind == "fault_start" and (e.get("detail") or {}).get("kind") == "kill_world":
+            self.world_killed = True
         if kind not in ("start",):
             self.events.append(e)
 
@@ -169,7 +172,8 @@ class SummaryBuilder:
             "seed": self.meta.get("seed"),
             "mode": self.meta.get("mode"),
             "success": all_reached and not self.collisions and self.end is not None,
-            "end_reason": (self.end or {}).get("reason", "incomplete"),
+            "end_reason": (self.end or {}).get(
+                "reason", "world_killed" if self.world_killed else "incomplete"),
             "sim_time_s": round((self.end or {}).get("t", self.t), 3),
             "collisions": [{k: c[k] for k in ("t", "a", "b")} for c in self.collisions],
             "min_separation_m": _r(self.min_sep),

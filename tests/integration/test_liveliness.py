@@ -9,6 +9,7 @@ from collections import defaultdict
 
 import pytest
 from agv_tools.recorder import McapLog
+from agv_tools.summary import without_timing
 from fleet import bus_session, cli, run
 
 pytestmark = pytest.mark.integration
@@ -127,6 +128,11 @@ def test_killed_agent_is_braked_avoided_and_a_restarted_one_rejoins(tmp_path):
 def test_killing_the_world_brakes_the_agents_and_they_exit(tmp_path):
     summary, (events, truth, cmds, states) = _run(tmp_path, KILL_WORLD, "--planner", "baseline")
     assert summary["end_reason"] == "world_killed"
+    # issue 7: the log alone gives the same summary (it was "incomplete": no run_end)
+    p = run("summarize", str(tmp_path / "out" / "fleet.mcap"), timeout=120)
+    assert p.returncode == 0, p.stderr
+    live = {k: v for k, v in summary.items() if k != "exit_codes"}   # launcher-only field
+    assert without_timing(json.loads(p.stdout)) == without_timing(live)
     assert any(e["kind"] == "fault_start" and e["detail"]["kind"] == "kill_world"
                for e in events)
     assert not [e for e in events if e["kind"] == "run_end"]      # the world never ended it

@@ -105,6 +105,24 @@ def test_summarize_of_a_log_equals_the_live_builder(fleet_log):
     assert got["min_separation_m"] is not None and got["min_separation_m"] < 0.6
 
 
+def test_a_killed_world_is_the_end_reason_from_the_log_alone():
+    """No run_end comes after a kill_world fault: the log's summary says world_killed, as the
+    launcher's summary.json does, not "incomplete"."""
+    traffic = [(k, p) for k, p in fleet_traffic()
+               if not (k == K.events and protocol.decode("events", p)["kind"] == "run_end")]
+    b = SummaryBuilder()
+    for key, payload in traffic:
+        t = K.message_type(key)
+        b.feed(t, protocol.decode(t, payload))
+    assert b.summary()["end_reason"] == "incomplete"
+    b.feed("events", {"tick": TICKS, "t": TICKS * DT, "kind": "fault_start",
+                      "detail": {"kind": "kill_world", "at": 1.0, "duration": 10.0}})
+    assert b.summary()["end_reason"] == "world_killed" and not b.summary()["success"]
+    b.feed("events", {"tick": TICKS, "t": TICKS * DT, "kind": "run_end",
+                      "detail": {"reason": "timeout"}})         # a world that only announced it
+    assert b.summary()["end_reason"] == "timeout"
+
+
 def test_summarize_cli_writes_the_file(fleet_log, tmp_path):
     out = tmp_path / "s.json"
     p = subprocess.run([sys.executable, "-m", "agv_tools.cli", "summarize", str(fleet_log),
