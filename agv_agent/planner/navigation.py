@@ -21,6 +21,37 @@ from agv_agent.planner.critics import field_lookup
 _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 
 
+def _grid_graph(free: np.ndarray, penalty: np.ndarray, res: float) -> csr_matrix:
+    """The 8-connected graph of the free cells, as CSR built straight from the grid.
+
+    Edge u -> v (both free, v one of u's _NEIGHBOURS) weighs res * |step| * mean penalty of u
+    and v. Rows are cells in row-major order and each row's edges come in _NEIGHBOURS order,
+    so the CSR arrays are the grid's neighbour planes transposed and masked: no COO triplets
+    and no sort (building the graph that way cost twice the Dijkstra on a 40 x 20 m floor).
+    """
+    ny, nx = free.shape
+    n = ny * nx
+    k = len(_NEIGHBOURS)
+    ok = np.empty((k, ny, nx), bool)
+    nbr = np.empty((k, ny, nx), np.int32)
+    wgt = np.empty((k, ny, nx))
+    free_p = np.pad(free, 1, constant_values=False)
+    pen_p = np.pad(penalty, 1)
+    idx_p = np.pad(np.arange(n, dtype=np.int32).reshape(ny, nx), 1)
+    for i, (dr, dc) in enumerate(_NEIGHBOURS):
+        there = (slice(1 + dr, 1 + dr + ny), slice(1 + dc, 1 + dc + nx))
+        np.logical_and(free, free_p[there], out=ok[i])
+        nbr[i] = idx_p[there]
+        np.add(penalty, pen_p[there], out=wgt[i])
+        wgt[i] *= 0.5 * (res * math.hypot(dr, dc))
+    indptr = np.zeros(n + 1, np.int64)
+    np.cumsum(ok.sum(axis=0, dtype=np.int64).ravel(), out=indptr[1:])
+    mask = np.ascontiguousarray(ok.reshape(k, n).T)
+    data = np.ascontiguousarray(wgt.reshape(k, n).T)[mask]
+    cols = np.ascontiguousarray(nbr.reshape(k, n).T)[mask]
+    return csr_matrix((data, cols, indptr), shape=(n, n))
+
+
 class NavigationFunction:
     """Cost-to-go grid towards one goal, rebuilt when the goal moves or the map is refreshed."""
 
@@ -100,20 +131,8 @@ class NavigationFunction:
         free[gr, gc] = True
         # edge weight: length, plus a mild push away from walls so the path keeps to the middle
         penalty = 1.0 + 2.0 * np.clip(0.4 - (clear - need), 0.0, 0.4)
-        idx = np.arange(ny * nx).reshape(ny, nx)
-        rows, cols, vals = [], [], []
-        for dr, dc in _NEIGHBOURS:
-            r0, r1 = max(0, -dr), ny - max(0, dr)
-            c0, c1 = max(0, -dc), nx - max(0, dc)
-            a = free[r0:r1, c0:c1] & free[r0 + dr:r1 + dr, c0 + dc:c1 + dc]
-            length = self.res * math.hypot(dr, dc)
-            wgt = 0.5 * length * (penalty[r0:r1, c0:c1] + penalty[r0 + dr:r1 + dr, c0 + dc:c1 + dc])
-            rows.append(idx[r0:r1, c0:c1][a])
-            cols.append(idx[r0 + dr:r1 + dr, c0 + dc:c1 + dc][a])
-            vals.append(wgt[a])
-        g = csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(ny * nx, ny * nx))
-        return dijkstra(g, directed=True, indices=int(idx[gr, gc])).reshape(ny, nx)
+        graph = _grid_graph(free, penalty, self.res)
+        return dijkstra(graph, directed=True, indices=int(gr * nx + gc)).reshape(ny, nx)
 
     def cell(self, p):
         return (int(math.floor((p[1] - self.origin[1]) / self.res)),

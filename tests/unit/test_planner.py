@@ -449,3 +449,37 @@ def test_inside_a_stale_neighbours_region_no_sample_drives_at_it():
     crit.prepare(ctx, cand)
     bad = crit.illegal(ctx, cand)["agv_reach"].tolist()
     assert bad[0] and bad[1] and not bad[2]     # driving at it is out, standing still is in
+
+
+def test_navigation_graph_is_the_8_connected_grid_of_free_cells():
+    """The CSR built straight from the grid equals the COO triplets it replaced, edge for
+    edge, so the cost-to-go (and every carrot) is unchanged."""
+    import math
+
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    from agv_agent.planner.navigation import _NEIGHBOURS, _grid_graph
+
+    rng = np.random.default_rng(5)
+    ny, nx, res = 37, 53, 0.1
+    free = rng.random((ny, nx)) > 0.25
+    pen = 1.0 + rng.random((ny, nx))
+    idx = np.arange(ny * nx).reshape(ny, nx)
+    rows, cols, vals = [], [], []
+    for dr, dc in _NEIGHBOURS:
+        r0, r1 = max(0, -dr), ny - max(0, dr)
+        c0, c1 = max(0, -dc), nx - max(0, dc)
+        a = free[r0:r1, c0:c1] & free[r0 + dr:r1 + dr, c0 + dc:c1 + dc]
+        w = 0.5 * (res * math.hypot(dr, dc)) * (pen[r0:r1, c0:c1]
+                                                  + pen[r0 + dr:r1 + dr, c0 + dc:c1 + dc])
+        rows.append(idx[r0:r1, c0:c1][a])
+        cols.append(idx[r0 + dr:r1 + dr, c0 + dc:c1 + dc][a])
+        vals.append(w[a])
+    ref = csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                     shape=(ny * nx, ny * nx))
+    got = _grid_graph(free, pen, res)
+    assert got.nnz == ref.nnz
+    assert (got != ref).nnz == 0
+    start = int(np.flatnonzero(free.ravel())[0])
+    assert np.array_equal(dijkstra(got, indices=start), dijkstra(ref, indices=start))
