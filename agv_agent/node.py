@@ -78,6 +78,7 @@ class AgentNode:
         self.latency_hist = latency.new_counts()   # every delivery, for the fleet's pooled p99
         self.cpu_ms: deque = deque(maxlen=20_000)
         self.missed_cycles = 0
+        self.config_retries = 0      # config queries answered by an error, not by the world
 
     def _count(self) -> None:
         with self._count_lock:
@@ -130,13 +131,18 @@ class AgentNode:
         deadline = time.monotonic() + self.opts.config_timeout_s
         key = self.keys.config(self.opts.agent_id)
         while not self.stop.is_set() and time.monotonic() < deadline:
-            for reply in session.get(key, timeout=1.0):
+            for reply in session.get(key, timeout=3.0):
                 if reply.ok is not None:
                     cfg = protocol.decode("config", reply.ok.payload.to_bytes(), self.drops)
                     if cfg is not None:
                         return cfg
                 else:
-                    raise ConfigError(reply.err.payload.to_bytes().decode(errors="replace"))
+                    err = reply.err.payload.to_bytes().decode(errors="replace")
+                    if err.startswith(protocol.CONFIG_REFUSAL):
+                        raise ConfigError(err[len(protocol.CONFIG_REFUSAL):])
+                    # a transient error (a busy world's reply timed out): ask again; a fleet of
+                    # 32 starting on 2 cores lost agents here when this was fatal
+                    self.config_retries += 1
             self.stop.wait(0.2)
         if self.stop.is_set():
             return {}     # SIGINT/SIGTERM while looking for the world: run() exits 0

@@ -20,6 +20,9 @@ SCHEMA_VERSION = 1
 VERSION_KEY = "ver"
 DEFAULT_NS = "agv"
 NEAR_MARGIN = 2.0                      # m beyond r_c that `sense.near` covers
+# How the world's config queryable refuses an id it does not know. Any other error reply (Zenoh
+# answers "Timeout" when a busy world is slow to reply) is transient: the agent asks again.
+CONFIG_REFUSAL = "config refused: "
 MAX_PAYLOAD = 4 * 1024 * 1024          # bytes; a sense frame is ~10 kB, anything huge is hostile
 _MAX_ID_LEN = 64
 MODES = ("driving", "yielding", "retreating", "arrived", "stopped")

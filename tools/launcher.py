@@ -109,7 +109,7 @@ class Fleet:
         (o.out / "endpoint").write_text(self.endpoint + "\n")
         common = ["--ns", o.ns]
         world = ["world", o.scenario_arg, *common, "--listen", self.endpoint,
-                 "--require", "launcher"]
+                 "--require", "launcher", "--start-timeout", str(o.start_timeout_s)]
         if o.realtime:
             world.append("--realtime")
         if o.phases is not None:
@@ -282,6 +282,12 @@ def _watch_run(fleet: Fleet, watch: _Watch, opts: RunOptions, stop: threading.Ev
         if "world" in dead:
             print(f"\nthe world process exited ({fleet.procs['world'].returncode}) before the "
                   f"run ended; see {fleet.logs / 'world.log'}", file=sys.stderr)
+            return EXIT_INTERNAL
+        gone = [name for name in dead if name != "world"]
+        if not started and gone:   # the world would wait its whole start timeout for it
+            name = gone[0]
+            print(f"\nagent {name} exited ({fleet.procs[name].returncode}) before the fleet "
+                  f"started; see {fleet.logs / (name + '.log')}", file=sys.stderr)
             return EXIT_INTERNAL
         if not started and now - t0 > opts.start_timeout_s:
             print(f"\nthe fleet did not start within {opts.start_timeout_s:.0f} s; "

@@ -104,7 +104,8 @@ class WorldNode:
     def _on_config(self, query: zenoh.Query) -> None:
         agent = self.keys.agent_of(query.key_expr)
         if agent not in self.sim.bodies:
-            query.reply_err(f"no agent {agent!r} in scenario {self.sc.name}".encode())
+            query.reply_err(f"{protocol.CONFIG_REFUSAL}no agent {agent!r} in scenario "
+                            f"{self.sc.name}".encode())
             return
         cfg = agent_config(self.sc, agent)
         cfg["world"]["mode"] = self.opts.mode

@@ -107,7 +107,11 @@ def run(args) -> dict:
         if code != 0 or s is None:
             rows.append({"agents": n, "error": f"run failed (exit {code})"})
             continue
-        per = s["timing"]["agents"]
+        per = {i: a for i, a in s["timing"]["agents"].items() if a.get("cycles")}
+        if s["end_reason"] == "start_timeout" or not per:
+            rows.append({"agents": n, "error": f"the fleet did not start ({s['end_reason']}; "
+                                               f"exit codes {s.get('exit_codes')})"})
+            continue
         sim = max(s["sim_time_s"], 1e-9)
         ticks = max(1.0, sim * sc.control_hz)
         if args.realtime:
