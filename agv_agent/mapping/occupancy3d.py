@@ -55,6 +55,10 @@ class OccupancyMap3D:
         big = np.int64(1) << 40
         self.key_min = np.full(3, -big) if key_min is None else np.asarray(key_min, np.int64)
         self.key_max = np.full(3, big) if key_max is None else np.asarray(key_max, np.int64)
+        # ray traversal indices in int32 when the stored box allows (half the memory traffic
+        # of int64 in the hottest loop of the agent); an unbounded map keeps int64
+        fits = max(np.abs(self.key_min).max(), np.abs(self.key_max).max()) < 2 ** 30
+        self._kdt = np.int32 if fits else np.int64
         self.bits = int(block_bits)
         self.edge = 1 << self.bits
         self.block_voxels = self.edge ** 3
@@ -116,7 +120,8 @@ class OccupancyMap3D:
         Unlike computeRayKeys the end voxel is included (callers override it with a hit).
         """
         parts = list(self._ray_parts(start, end))
-        return np.stack([np.concatenate([p[b] for p in parts]) for b in range(3)], axis=1)
+        return np.stack([np.concatenate([p[b] for p in parts]) for b in range(3)],
+                        axis=1).astype(np.int64)
 
     def _ray_parts(self, start, end):
         """ray_keys in up to four parts (start voxels, then the crossings of the x, y and z
@@ -124,8 +129,9 @@ class OccupancyMap3D:
         s = np.asarray(start, float).reshape(-1, 3) / self.resolution   # in voxel units
         e = np.asarray(end, float).reshape(-1, 3) / self.resolution
         d = e - s
-        k0 = np.floor(s).astype(np.int64)
-        k1 = np.floor(e).astype(np.int64)
+        kdt = self._kdt
+        k0 = np.floor(s).astype(kdt)
+        k1 = np.floor(e).astype(kdt)
         yield k0[:, 0], k0[:, 1], k0[:, 2]
         for a in range(3):
             step = k1[:, a] - k0[:, a]
@@ -137,9 +143,9 @@ class OccupancyMap3D:
             # The j-th boundary plane ray r crosses along axis a is first[r] + sgn[r] * j.
             # Over the flat crossing index i (j = i - offset[r]) that is A[r] + sgn[r] * i,
             # so per-ray values are expanded once with np.repeat and no j array is built.
-            offset = np.cumsum(n) - n
+            offset = np.cumsum(n, dtype=kdt) - n
             plane = np.repeat(k0[:, a] + (step > 0) - sgn * offset, n) \
-                + np.repeat(sgn, n) * np.arange(total)
+                + np.repeat(sgn, n) * np.arange(total, dtype=kdt)
             going_down = np.repeat(step < 0, n)
             cols = [None, None, None]
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -151,7 +157,7 @@ class OccupancyMap3D:
                     slope = d[:, b] / d[:, a]
                     icpt = s[:, b] - s[:, a] * slope
                     cols[b] = np.floor(np.repeat(icpt, n) + plane * np.repeat(slope, n)) \
-                        .astype(np.int64)
+                        .astype(kdt)
             yield cols[0], cols[1], cols[2]
 
     def insert_rays(self, origin, free_ends: np.ndarray, hits: np.ndarray) -> MapChange:
@@ -178,8 +184,10 @@ class OccupancyMap3D:
         dims = nb * self.edge
         mark = np.zeros(int(np.prod(dims)), np.uint8)
         if len(starts):
+            b0, b1, b2 = (self._kdt(x) for x in base)
+            d1, d2 = self._kdt(dims[1]), self._kdt(dims[2])
             for kx, ky, kz in self._ray_parts(starts, stops):
-                flat = ((kx - base[0]) * dims[1] + (ky - base[1])) * dims[2] + (kz - base[2])
+                flat = ((kx - b0) * d1 + (ky - b1)) * d2 + (kz - b2)
                 # clipped segments stay inside the box; guard the rounding at corners anyway
                 mark[np.clip(flat, 0, len(mark) - 1)] = _FREE
         mark[self._flat(hit - base, dims)] = _HIT
