@@ -57,6 +57,9 @@ class CameraParams:
             raise ValueError("camera dropout must be a probability")
 
 
+CULL_MARGIN = 0.2    # m beyond the range at which an obstacle is left out of a frame
+
+
 def intrinsics(params: CameraParams) -> dict:
     """Pinhole intrinsics + mounting, sent with every frame so the agent can back-project."""
     return make_intrinsics(params.width, params.height, params.hfov_deg, params.vfov_deg,
@@ -161,10 +164,20 @@ class DepthCamera:
         cyl, box = scene.cylinders, scene.boxes
         if others is not None and len(others):
             cyl = np.vstack([cyl, np.asarray(others, dtype=float).reshape(-1, 4)])
-        # cull what cannot be within range (bounding circles)
+        # cull what cannot be within range (bounding circles) ...
         cyl = cyl[np.hypot(cyl[:, 0] - x, cyl[:, 1] - y) - cyl[:, 2] <= reach]
         box = box[np.hypot(box[:, 0] - x, box[:, 1] - y)
                   - 0.5 * np.hypot(box[:, 3], box[:, 4]) <= reach]
+        # ... and a box also by its footprint rectangle: the circles kept most of a
+        # warehouse's long shelves, and boxes were 40 % of the world's CPU. The rectangle
+        # cut lies CULL_MARGIN beyond the range: depth noise is added before the range gate
+        # (sigma = depth_noise * d^2, 1.6 cm at 2.5 m), so only a box that far cannot return.
+        if len(box):
+            c, s = np.cos(box[:, 2]), np.sin(box[:, 2])
+            dx, dy = x - box[:, 0], y - box[:, 1]
+            gap = np.hypot(np.maximum(np.abs(c * dx + s * dy) - 0.5 * box[:, 3], 0.0),
+                           np.maximum(np.abs(c * dy - s * dx) - 0.5 * box[:, 4], 0.0))
+            box = box[gap <= reach + CULL_MARGIN]
         if len(cyl):
             t = np.minimum(t, _nearest_cylinders(o, dirs, cyl))
         if len(box):
