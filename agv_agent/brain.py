@@ -23,6 +23,7 @@ from world_sim.geometry import Bounds, rasterize
 from world_sim.scenario import obstacles_from_tables
 
 PRIOR_RESOLUTION = 0.05          # m; the prior map's grid
+STAGES = ("map", "plan", "track", "step")   # per-stage CPU counters; "step" is the whole step
 
 
 def percentile(xs, q: float) -> float:
@@ -55,6 +56,9 @@ class Counters:
     tracking_error_n: int = 0
     frames: int = 0
     bad_frames: int = 0
+    # this thread's CPU time per stage and cycle [ms] (time.thread_time: what the cycle
+    # costs, whatever the scheduler did meanwhile; the wall times above include waiting)
+    stage_cpu_ms: dict = field(default_factory=lambda: {k: [] for k in STAGES})
 
 
 class AgentBrain:
@@ -99,6 +103,7 @@ class AgentBrain:
     def step(self, sense: dict, neighbours: list[NeighbourState],
              want_scores: bool = False) -> StepOutput:
         t0 = time.perf_counter()
+        cpu0 = time.thread_time()
         c = self.counters
         c.cycles += 1
         self.odometry.update(*sense["enc"])
@@ -111,6 +116,7 @@ class AgentBrain:
             c.tracking_error_n += 1
 
         t_map = time.perf_counter()
+        cpu_map = time.thread_time()
         if self.mapper is not None and sense.get("depth") is not None:
             from agv_agent.depth_codec import decode_depth
 
@@ -123,6 +129,7 @@ class AgentBrain:
             else:   # undecodable, or not matching its intrinsics: dropped and counted
                 c.bad_frames += 1
         map_ms = (time.perf_counter() - t_map) * 1e3
+        cpu_plan = time.thread_time()
 
         ctx = PlanContext(pose=pose, v=v_now, w=w_now, goal=self.goal, field=self.field,
                           t=sense["t"], dt=self.dt, agent_id=self.id, priority=self.priority,
@@ -137,6 +144,7 @@ class AgentBrain:
             plan.mode = STOPPED
 
         predicted = None
+        cpu_track = time.thread_time()
         if plan.mode in (ARRIVED, STOPPED):
             u = np.zeros(2)
             self.prev_ref = None
@@ -160,6 +168,10 @@ class AgentBrain:
         self.last_plan = plan
 
         cycle_ms = (time.perf_counter() - t0) * 1e3
+        cpu_end = time.thread_time()
+        for stage, ms in zip(STAGES, (cpu_plan - cpu_map, cpu_track - cpu_plan,
+                                      cpu_end - cpu_track, cpu_end - cpu0)):
+            c.stage_cpu_ms[stage].append(ms * 1e3)
         c.plan_ms.append(plan_ms)
         c.cycle_ms.append(cycle_ms)
         state = {
@@ -184,4 +196,7 @@ class AgentBrain:
             "tracking_error_mean": (c.tracking_error_sum / c.tracking_error_n
                                     if c.tracking_error_n else 0.0),
             "frames": c.frames, "bad_frames": c.bad_frames,
+            **{f"{k}_cpu_ms_p50": pct(v, 50) for k, v in c.stage_cpu_ms.items()},
+            **{f"{k}_cpu_ms_mean": float(np.mean(v)) if v else 0.0
+               for k, v in c.stage_cpu_ms.items()},
         }

@@ -367,6 +367,7 @@ class AgentNode:
         return {
             "msgs_in": msgs_in, "missed_cycles": self.missed_cycles,
             "cpu_ms_p50": pct(self.cpu_ms, 50), "cpu_ms_p99": pct(self.cpu_ms, 99),
+            "cpu_ms_mean": float(sum(self.cpu_ms) / len(self.cpu_ms)) if self.cpu_ms else 0.0,
             "latency_ms_p50": pct(lat, 50),
             "latency_ms_p99": pct(lat, 99),
             "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,

@@ -126,9 +126,11 @@ def cmd_run(args) -> int:
 def cmd_world(args) -> int:
     from agv_tools.launcher import install_stop_handlers
 
+    from agv_agent.heap import keep_freed_memory
     from agv_agent.transport import config_from_args
     from world_sim.node import WorldOptions, run_world
 
+    keep_freed_memory()     # no page faults on every tick's temporaries (agv_agent/heap.py)
     sc = _scenario_or_exit(args.scenario, **_overrides(args))
     stop = threading.Event()
     install_stop_handlers(stop)
@@ -142,6 +144,7 @@ def cmd_world(args) -> int:
 def cmd_agent(args) -> int:
     from agv_tools.launcher import install_stop_handlers
 
+    from agv_agent.heap import keep_freed_memory
     from agv_agent.node import AgentOptions, run_agent
     from agv_agent.protocol import valid_agent_id
     from agv_agent.transport import config_from_args
@@ -149,6 +152,7 @@ def cmd_agent(args) -> int:
     if not valid_agent_id(args.id):
         print(f"error: --id {args.id!r}: letters, digits, '-' and '_' only", file=sys.stderr)
         return 2
+    keep_freed_memory()     # no page faults on every cycle's temporaries (agv_agent/heap.py)
     if args.nice:
         # before any thread exists, so that zenoh's threads inherit it (Linux nice is per thread)
         os.nice(args.nice)

@@ -12,6 +12,9 @@ msgs_in_per_agent_s, latency_ms_p99, ...}, ...]}:
   the p99 over every delivery in the fleet (pooled histograms, agv_agent.latency: read at the
   upper edge of a 6 % bin); latency_ms_p99_worst_agent: the largest of the agents' own p99s
   (one machine's wall clock, so no clock offset);
+- cpu_ms_per_cycle: where an agent's CPU goes, mean per cycle (median agent): the process,
+  and the control thread's AgentBrain.step with its map / plan / track stages (the rest of
+  the process is message handling in Zenoh's threads and the runtime loop);
 - world_cpu_ms_per_tick: the world process's CPU time per control period;
 - steal_ms, steal_stalls: CPU time stolen from this (virtual) machine by its host during the
   run, and the 100 ms windows with >= 50 ms stolen: every process stalls in those, whatever
@@ -134,6 +137,13 @@ def run(args) -> dict:
             "latency_ms_p99": s["timing"].get("latency_ms_p99_fleet"),
             "latency_ms_p50": s["timing"].get("latency_ms_p50_fleet"),
             "latency_ms_p99_worst_agent": round(float(max(col("latency_ms_p99"))), 3),
+            # mean CPU per control cycle [ms], median over the agents: the whole process
+            # (every thread), and the control thread's stages of AgentBrain.step
+            "cpu_ms_per_cycle": {
+                k: round(float(np.median(col(key))), 3) if col(key) else None
+                for k, key in (("process", "cpu_ms_mean"), ("step", "step_cpu_ms_mean"),
+                               ("map", "map_cpu_ms_mean"), ("plan", "plan_cpu_ms_mean"),
+                               ("track", "track_cpu_ms_mean"))},
             "state_subscriptions_mean": round(float(np.mean(col("state_subscriptions"))), 2),
             "world_cpu_ms_per_tick": s["timing"].get("world_cpu_ms_per_tick"),
             # CPU time the hypervisor took from this VM during the run, and the 100 ms windows
