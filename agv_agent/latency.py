@@ -16,7 +16,7 @@ LO_MS, HI_MS = 0.05, 2000.0
 # upper edges of the bins; one more bin above the last edge holds everything slower
 EDGES_MS: tuple[float, ...] = tuple(
     LO_MS * 10 ** (i / PER_DECADE)
-    for i in range(int(round(PER_DECADE * math.log10(HI_MS / LO_MS))) + 1))
+    for i in range(round(PER_DECADE * math.log10(HI_MS / LO_MS)) + 1))
 N_BINS = len(EDGES_MS) + 1
 
 

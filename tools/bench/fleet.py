@@ -18,17 +18,20 @@ msgs_in_per_agent_s, latency_ms_p99, ...}, ...]}:
 - world_cpu_ms_per_tick: the world process's CPU time per control period;
 - steal_ms, steal_stalls: CPU time stolen from this (virtual) machine by its host during the
   run, and the 100 ms windows with >= 50 ms stolen: every process stalls in those, whatever
-  the fleet does, so they set a floor under missed_fraction on a shared VM.
+  the fleet does, so they set a floor under missed_fraction on a shared VM;
+- jitter_ms_p50/p99/p999: how late a light thread of the bench process wakes from 1 ms
+  sleeps during the run, the machine's scheduling floor under any latency
+  (agv_tools.bench.host).
 """
 from __future__ import annotations
 
-import os
 import tempfile
 import threading
 from pathlib import Path
 
 import numpy as np
 import tomli_w
+from agv_tools.bench.host import JitterMeter, StealMeter
 
 
 def add_arguments(parser) -> None:
@@ -44,46 +47,6 @@ def add_arguments(parser) -> None:
     parser.add_argument("--pixel-stride", type=int, default=None, metavar="N",
                         help="[mapping] pixel_stride of every AGV (default: the scenario's, 1)")
     parser.add_argument("--seed", type=int, default=0)
-
-
-class StealMeter:
-    """Samples the `steal` column of /proc/stat every 100 ms while in the `with` block."""
-
-    def __init__(self, period_s: float = 0.1):
-        self.period_s = period_s
-        self.total_ms = None
-        self.stalls = None
-        self._stop = threading.Event()
-
-    @staticmethod
-    def _read() -> int | None:
-        try:
-            with open("/proc/stat") as f:
-                return int(f.readline().split()[8])   # cpu user nice system idle ... steal
-        except (OSError, IndexError, ValueError):
-            return None
-
-    def _run(self) -> None:
-        hz = os.sysconf("SC_CLK_TCK")
-        prev = first = self._read()
-        if first is None:
-            return
-        stalls = 0
-        while not self._stop.wait(self.period_s):
-            cur = self._read()
-            stalls += int((cur - prev) * 1000 / hz >= 50)
-            prev = cur
-        self.total_ms = round((prev - first) * 1000 / hz)
-        self.stalls = stalls
-
-    def __enter__(self):
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc):
-        self._stop.set()
-        self._thread.join()
 
 
 def run(args) -> dict:
@@ -105,7 +68,7 @@ def run(args) -> dict:
                               realtime=args.realtime, map=args.map_kind, record=args.record,
                               progress=False, quiet=True, start_timeout_s=300.0,
                               phases=args.phases if args.realtime else None)
-            with StealMeter() as steal:
+            with StealMeter() as steal, JitterMeter() as jitter:
                 code, s = run_fleet(sc, opts, threading.Event())
         if code != 0 or s is None:
             rows.append({"agents": n, "error": f"run failed (exit {code})"})
@@ -149,6 +112,9 @@ def run(args) -> dict:
             # CPU time the hypervisor took from this VM during the run, and the 100 ms windows
             # in which it took >= 50 ms (the whole fleet stalls then; each costs ~N misses)
             "steal_ms": steal.total_ms, "steal_stalls": steal.stalls,
+            # how late a light thread here wakes from a 1 ms sleep (cyclictest-like): the
+            # machine's own scheduling floor under this load, which no message beats
+            **jitter.result(),
             "watchdog_stops": s["timing"].get("watchdog_stops"),
             "sim_s": s["sim_time_s"], "rtf": s["timing"]["rtf"],
             "collisions": len(s["collisions"]),
