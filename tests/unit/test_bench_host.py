@@ -3,13 +3,14 @@ import argparse
 import json
 import subprocess
 import sys
+import time
 
 from agv_tools.bench import host
 
 
 def test_jitter_meter_counts_wakeups_and_orders_its_percentiles():
     with host.JitterMeter(sleep_s=0.001) as jitter:
-        subprocess.run([sys.executable, "-c", "import time; time.sleep(0.3)"], check=True)
+        time.sleep(0.3)                         # the measurement window, not a wait for it
     r = jitter.result()
     assert len(jitter.late_ms) > 20            # ~1 ms sleeps for 0.3 s, even on a busy box
     assert 0.0 <= r["jitter_ms_p50"] <= r["jitter_ms_p99"] <= r["jitter_ms_p999"]
