@@ -121,6 +121,26 @@ def bus_session(connect: str, ns: str = "agv"):
 
 
 @contextmanager
+def running_fleet(scenario: Path, out: Path, *flags: str, start_timeout_s: float = 60.0):
+    """`agv-fleet run SCENARIO --out OUT --quiet FLAGS` in the background, for tests that act on
+    a fleet while it runs (`agv-fleet inject`). Yields the launcher once it has written
+    OUT/endpoint (where the fleet listens); on exit a launcher still running is killed. The
+    test waits for the launcher itself (`fleet.wait(timeout=...)`) and checks its exit code."""
+    fleet = subprocess.Popen(cli("run", str(scenario), "--out", str(out), "--quiet", *flags),
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + start_timeout_s
+        while not (out / "endpoint").exists():        # polling a file the launcher writes
+            assert fleet.poll() is None and time.monotonic() < deadline, fleet.communicate()
+            time.sleep(0.1)
+        yield fleet
+    finally:
+        if fleet.poll() is None:
+            fleet.kill()
+            fleet.wait()
+
+
+@contextmanager
 def processes(*argvs: list[str], logdir: Path):
     """Start processes; on exit, end any still running (they are ours)."""
     logdir.mkdir(parents=True, exist_ok=True)

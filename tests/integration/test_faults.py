@@ -7,13 +7,11 @@ states and rows (the agents never timed out waiting for a listed state, so the s
 reached them). Two more runs get their faults at runtime from `agv-fleet inject`.
 """
 import math
-import subprocess
-import time
 from collections import defaultdict
 
 import pytest
 from agv_tools.recorder import McapLog
-from fleet import cli, run
+from fleet import run, running_fleet
 
 from agv_agent.link import LinkLayer, lost
 
@@ -201,15 +199,8 @@ def test_agents_receive_exactly_what_the_links_allow(scheduled_run):
 def test_faults_injected_at_runtime_with_agv_fleet_inject(tmp_path):
     (tmp_path / "plain.toml").write_text(SCENARIO)
     out = tmp_path / "out"
-    fleet = subprocess.Popen(cli("run", str(tmp_path / "plain.toml"), "--out", str(out),
-                                 "--quiet", "--map", "prior", "--planner", "baseline",
-                                 "--realtime"),
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 60
-        while not (out / "endpoint").exists():        # polling a file the launcher writes
-            assert fleet.poll() is None and time.monotonic() < deadline, fleet.communicate()
-            time.sleep(0.1)
+    with running_fleet(tmp_path / "plain.toml", out, "--map", "prior", "--planner", "baseline",
+                       "--realtime") as fleet:
         blackout = run("inject", "blackout", "--agents", "agv2", "--duration", "2",
                        "--run", str(out), "--timeout", "60", timeout=90)
         assert blackout.returncode == 0, blackout.stderr
@@ -225,10 +216,6 @@ def test_faults_injected_at_runtime_with_agv_fleet_inject(tmp_path):
         clear = run("inject", "clear", "--run", str(out), timeout=60)
         assert clear.returncode == 0, clear.stderr
         fleet.wait(timeout=120)
-    finally:
-        if fleet.poll() is None:
-            fleet.kill()
-            fleet.wait()
     assert fleet.returncode == 0, fleet.stderr.read() if fleet.stderr else ""
     links, senses, _, events, _, _ = read_log(out / "fleet.mcap")
     window = {}
@@ -258,15 +245,8 @@ def test_drop_loss_delay_injected_at_runtime_change_exactly_their_links(tmp_path
     change exactly as issue 6 says, in the windows the world's fault events give."""
     (tmp_path / "plain.toml").write_text(SCENARIO)
     out = tmp_path / "out"
-    fleet = subprocess.Popen(cli("run", str(tmp_path / "plain.toml"), "--out", str(out),
-                                 "--quiet", "--map", "prior", "--planner", "baseline",
-                                 "--realtime"),
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 60
-        while not (out / "endpoint").exists():        # polling a file the launcher writes
-            assert fleet.poll() is None and time.monotonic() < deadline, fleet.communicate()
-            time.sleep(0.1)
+    with running_fleet(tmp_path / "plain.toml", out, "--map", "prior", "--planner", "baseline",
+                       "--realtime") as fleet:
         for words in (["drop", "--pair", "agv1:agv2"],
                       ["loss", "--probability", "0.5"],
                       ["delay", "--delay-ms", "300", "--agents", "agv3"]):
@@ -274,10 +254,6 @@ def test_drop_loss_delay_injected_at_runtime_change_exactly_their_links(tmp_path
                     timeout=90)
             assert p.returncode == 0, (words, p.stderr)
         fleet.wait(timeout=120)
-    finally:
-        if fleet.poll() is None:
-            fleet.kill()
-            fleet.wait()
     assert fleet.returncode == 0, fleet.stderr.read() if fleet.stderr else ""
     links, senses, _, events, truth, _ = read_log(out / "fleet.mcap")
     window = {}

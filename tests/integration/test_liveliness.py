@@ -3,14 +3,12 @@ kill_agent / kill_world faults, scheduled or injected with `agv-fleet inject`; t
 shows what the world and the agents did about it."""
 import json
 import math
-import subprocess
-import time
 from collections import defaultdict
 
 import pytest
 from agv_tools.recorder import McapLog
 from agv_tools.summary import without_timing
-from fleet import bus_session, cli, run
+from fleet import bus_session, run, running_fleet
 
 pytestmark = pytest.mark.integration
 
@@ -165,14 +163,8 @@ def test_kill_agent_and_kill_world_injected_at_runtime(tmp_path):
     killed (the agents brake and exit)."""
     (tmp_path / "s.toml").write_text(KILL_WORLD.split("[[faults]]")[0])    # no scheduled fault
     out = tmp_path / "out"
-    fleet = subprocess.Popen(cli("run", str(tmp_path / "s.toml"), "--out", str(out), "--quiet",
-                                 "--map", "prior", "--planner", "baseline", "--realtime"),
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 60
-        while not (out / "endpoint").exists():        # polling a file the launcher writes
-            assert fleet.poll() is None and time.monotonic() < deadline, fleet.communicate()
-            time.sleep(0.1)
+    with running_fleet(tmp_path / "s.toml", out, "--map", "prior", "--planner", "baseline",
+                       "--realtime") as fleet:
         endpoint = (out / "endpoint").read_text().strip()
         with bus_session(endpoint) as bus:
             kill = run("inject", "kill_agent", "--agents", "agv2", "--duration", "2",
@@ -183,10 +175,6 @@ def test_kill_agent_and_kill_world_injected_at_runtime(tmp_path):
         world = run("inject", "kill_world", "--run", str(out), "--timeout", "60", timeout=90)
         assert world.returncode == 0, world.stderr
         fleet.wait(timeout=120)
-    finally:
-        if fleet.poll() is None:
-            fleet.kill()
-            fleet.wait()
     assert fleet.returncode == 0, fleet.stderr.read() if fleet.stderr else ""
     summary = json.loads((out / "summary.json").read_text())
     events, truth, cmds, _ = _log(out / "fleet.mcap")

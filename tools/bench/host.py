@@ -22,14 +22,33 @@ def add_arguments(parser) -> None:
                         help="how long to measure (default 10)")
 
 
-class StealMeter:
+class _Meter:
+    """Runs `_run` in a thread while in the `with` block; `_run` ends when `_stop` is set."""
+
+    def __init__(self):
+        self._stop = threading.Event()
+
+    def _run(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self):
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+
+
+class StealMeter(_Meter):
     """Samples the `steal` column of /proc/stat every 100 ms while in the `with` block."""
 
     def __init__(self, period_s: float = 0.1):
+        super().__init__()
         self.period_s = period_s
         self.total_ms = None
         self.stalls = None
-        self._stop = threading.Event()
 
     @staticmethod
     def _read() -> int | None:
@@ -52,23 +71,14 @@ class StealMeter:
         self.total_ms = round((prev - first) * 1000 / hz)
         self.stalls = stalls
 
-    def __enter__(self):
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-        return self
 
-    def __exit__(self, *exc):
-        self._stop.set()
-        self._thread.join()
-
-
-class JitterMeter:
+class JitterMeter(_Meter):
     """Wake-up lateness of a thread sleeping `sleep_s` at a time, while in the `with` block."""
 
     def __init__(self, sleep_s: float = 0.001):
+        super().__init__()
         self.sleep_s = sleep_s
         self.late_ms: list[float] = []
-        self._stop = threading.Event()
 
     def _run(self) -> None:
         while not self._stop.is_set():
@@ -82,15 +92,6 @@ class JitterMeter:
             return {"jitter_ms_p50": None, "jitter_ms_p99": None, "jitter_ms_p999": None}
         return {f"jitter_ms_{name}": round(float(np.percentile(a, q)), 3)
                 for name, q in (("p50", 50), ("p99", 99), ("p999", 99.9))}
-
-    def __enter__(self):
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc):
-        self._stop.set()
-        self._thread.join()
 
 
 def run(args) -> dict:
