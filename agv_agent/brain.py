@@ -196,7 +196,6 @@ class AgentBrain:
             "tracking_error_mean": (c.tracking_error_sum / c.tracking_error_n
                                     if c.tracking_error_n else 0.0),
             "frames": c.frames, "bad_frames": c.bad_frames,
-            **{f"{k}_cpu_ms_p50": pct(v, 50) for k, v in c.stage_cpu_ms.items()},
             **{f"{k}_cpu_ms_mean": float(np.mean(v)) if v else 0.0
                for k, v in c.stage_cpu_ms.items()},
         }
