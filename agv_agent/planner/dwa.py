@@ -99,6 +99,9 @@ class DwaPlanner:
         self.blocked_s = 0.0            # time spent without an admissible sample
         self.recover_until = -math.inf  # sim time until which constraints are relaxed
         self.stalls = 0                 # cycles without a sample (for the report)
+        # ctx -> (K, 3) discs the navigation path keeps out of; the classic DWA knows no
+        # other AGVs, the improved planner sets it (stopped_discs)
+        self.nav_blocked = None
         self.nav = NavigationFunction(robot.radius, params.nav_resolution, params.nav_refresh_s,
                                       params.nav_lookahead, params.nav_clearance,
                                       params.safety_margin) if params.heading_aim == "path" \
@@ -131,7 +134,8 @@ class DwaPlanner:
             if self.nav.built_at == -math.inf:   # a fixed per-agent phase of the refreshes
                 self.nav.refresh_offset_s = self.p.nav_refresh_s * (
                     zlib.crc32(ctx.agent_id.encode()) % 997) / 997
-            self.nav.update(ctx.field, goal, ctx.t)
+            blocked = None if self.nav_blocked is None else self.nav_blocked(ctx)
+            self.nav.update(ctx.field, goal, ctx.t, blocked)
             aim = self.nav.carrot(ctx.pose)
         if relaxed:
             cap = min(cap, self.p.recovery_speed)
@@ -180,6 +184,7 @@ class ImprovedPlanner(DwaPlanner):
         ]
         super().__init__(params, robot, critics)
         self.rules = PriorityRules(params, robot)
+        self.nav_blocked = stopped_discs
 
     def plan(self, ctx: T.PlanContext) -> T.Plan:
         decision = self.rules.decide(ctx)
@@ -203,6 +208,14 @@ def sensed_agv_discs(ctx: T.PlanContext) -> np.ndarray:
     """Neighbours within r_s as discs (x, y, radius): what the camera shows of them."""
     rows = [(nb.pose[0], nb.pose[1], nb.radius) for nb in ctx.neighbours
             if math.hypot(nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1]) <= ctx.sense_range]
+    return np.asarray(rows, dtype=float).reshape(-1, 3)
+
+
+def stopped_discs(ctx: T.PlanContext) -> np.ndarray:
+    """Neighbours stopped for good (a vanished process's AGV, a collided one) as discs
+    (x, y, radius): the navigation path goes round them as round map obstacles."""
+    rows = [(nb.pose[0], nb.pose[1], nb.radius) for nb in ctx.neighbours
+            if nb.mode == T.STOPPED]
     return np.asarray(rows, dtype=float).reshape(-1, 3)
 
 

@@ -70,13 +70,25 @@ class NavigationFunction:
         self.built_at = -math.inf
         self.refresh_offset_s = 0.0       # set per agent (see update)
         self.cost = None
+        self.blocked = np.zeros((0, 3))   # discs the path keeps out of (see update)
+        self.blocked_key: tuple = ()
 
-    def update(self, field: DistanceField, goal, t: float) -> None:
+    def update(self, field: DistanceField, goal, t: float, blocked=None) -> None:
+        """blocked: (K, 3) discs x, y, radius that the path must keep out of as it keeps out
+        of map obstacles: AGVs that are stopped for good (a dead process's AGV, braked by the
+        world; a collided one). The map does not show them (the camera mapper masks every
+        neighbour's returns; a prior map never had them), so without them the path, and the
+        carrot on it, ran straight through a dead AGV and the heading term fought the detour.
+        A change in them rebuilds at once."""
         goal = (float(goal[0]), float(goal[1]))
+        blocked = np.asarray(blocked if blocked is not None else (), float).reshape(-1, 3)
+        blocked_key = tuple(np.round(blocked, 2).ravel().tolist())
         same_goal = self.goal is not None and math.hypot(goal[0] - self.goal[0],
                                                          goal[1] - self.goal[1]) < 1e-6
-        if same_goal and (id(field) == self.field_id or t - self.built_at < self.refresh_s):
+        if same_goal and blocked_key == self.blocked_key and (
+                id(field) == self.field_id or t - self.built_at < self.refresh_s):
             return
+        self.blocked, self.blocked_key = blocked, blocked_key
         # The first refresh comes early by this agent's own offset: every AGV of a fleet
         # builds its first grid at t = 0, and without the offset all of them would rebuild
         # (~10-30 ms each) in the same control period every refresh_s, for ever.
@@ -124,7 +136,7 @@ class NavigationFunction:
         xs = self.origin[0] + (np.arange(nx) + 0.5) * self.res
         ys = self.origin[1] + (np.arange(ny) + 0.5) * self.res
         gx, gy = np.meshgrid(xs, ys)
-        clear = field_lookup(field, gx, gy)
+        clear = self.gap(field, gx, gy)
         free = clear > need
         gr, gc = self.cell(goal)
         gr, gc = min(max(gr, 0), ny - 1), min(max(gc, 0), nx - 1)
@@ -133,6 +145,13 @@ class NavigationFunction:
         penalty = 1.0 + 2.0 * np.clip(0.4 - (clear - need), 0.0, 0.4)
         graph = _grid_graph(free, penalty, self.res)
         return dijkstra(graph, directed=True, indices=int(gr * nx + gc)).reshape(ny, nx)
+
+    def gap(self, field: DistanceField, x, y) -> np.ndarray:
+        """Distance to the nearest map obstacle or blocked disc at world points."""
+        clear = field_lookup(field, x, y)
+        for bx, by, br in self.blocked:
+            clear = np.minimum(clear, np.hypot(np.asarray(x) - bx, np.asarray(y) - by) - br)
+        return clear
 
     def cell(self, p):
         return (int(math.floor((p[1] - self.origin[1]) / self.res)),
@@ -204,11 +223,11 @@ class NavigationFunction:
         # than radius + margin (a 1 m lane for r = 0.4 with a noisy camera wall) the sight
         # line straight down the lane failed the margin, the carrot fell onto the next path
         # cell a few cm away, and the heading term, aiming at it, spun the AGV in place
-        here = float(field_lookup(self.field, p0[0:1], p0[1:2])[0])
+        here = float(self.gap(self.field, p0[0:1], p0[1:2])[0])
         thr = max(self.radius, min(self.radius + self.sight_margin, here - 0.005))
-        along = np.minimum.accumulate(field_lookup(self.field, pts[:, 0], pts[:, 1]))
+        along = np.minimum.accumulate(self.gap(self.field, pts[:, 0], pts[:, 1]))
         thr = np.maximum(self.radius, np.minimum(thr, along[cand] - 0.005))
-        visible = np.all(field_lookup(self.field, sx, sy) > thr[:, None], axis=1)
+        visible = np.all(self.gap(self.field, sx, sy) > thr[:, None], axis=1)
         if visible.any():
             return pts[cand[np.flatnonzero(visible)[-1]]]
         return pts[min(1, len(pts) - 1)]

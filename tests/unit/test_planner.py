@@ -483,3 +483,39 @@ def test_navigation_graph_is_the_8_connected_grid_of_free_cells():
     assert (got != ref).nnz == 0
     start = int(np.flatnonzero(free.ravel())[0])
     assert np.array_equal(dijkstra(got, indices=start), dijkstra(ref, indices=start))
+
+
+def test_the_path_goes_round_an_agv_stopped_for_good():
+    """A dead AGV's disc (its process vanished; the world braked it) is an obstacle of the
+    path: the carrot no longer lies straight through it, and it takes effect at once, not at
+    the next refresh. Neighbours that still drive are not."""
+    from agv_agent.planner.dwa import stopped_discs
+    from agv_agent.planner.navigation import NavigationFunction
+
+    nav = NavigationFunction(ROBOT.radius, clearance=0.1)
+    pose = np.array([0.0, 0.0, 0.0])
+    nav.update(EMPTY, (8.0, 0.0), 0.0)
+    free = nav.carrot(pose)
+    assert abs(free[1]) < 0.06 and free[0] > 2.5       # straight on (a cell centre, 0.1 m grid)
+    dead = neighbour((2.0, 0.0, 0.0), mode=T.STOPPED)
+    live = neighbour((2.0, 0.0, 0.0), mode=T.DRIVING, nid="c")
+    ctx = ctx_at(pose, neighbours=[dead, live])
+    assert stopped_discs(ctx).tolist() == [[2.0, 0.0, ROBOT.radius]]
+    nav.update(EMPTY, (8.0, 0.0), 0.1, stopped_discs(ctx))         # well within refresh_s
+    c = nav.carrot(pose)
+    # the sight line to the carrot keeps the radius clear of the dead AGV's disc
+    s = np.linspace(0.0, 1.0, 50)
+    gap = np.hypot(s * c[0] - 2.0, s * c[1]) - ROBOT.radius
+    assert gap.min() > ROBOT.radius
+    r, col = nav.cell((2.0, 0.0))
+    assert not np.isfinite(nav.cost[r, col])                      # the disc is off the grid
+    nav.update(EMPTY, (8.0, 0.0), 0.2, stopped_discs(ctx_at(pose, neighbours=[live])))
+    assert np.allclose(nav.carrot(pose), free)                    # gone again: straight on
+
+
+def test_only_the_improved_planner_routes_round_stopped_agvs():
+    """The classic DWA (the paper's baseline) knows no other AGVs, not even dead ones."""
+    from agv_agent.planner.dwa import stopped_discs
+
+    assert make_planner("improved").nav_blocked is stopped_discs
+    assert make_planner("baseline").nav_blocked is None
