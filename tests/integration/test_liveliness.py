@@ -4,6 +4,7 @@ shows what the world and the agents did about it."""
 import json
 import math
 from collections import defaultdict
+from pathlib import Path
 
 import pytest
 from agv_tools.recorder import McapLog
@@ -15,36 +16,9 @@ pytestmark = pytest.mark.integration
 # agv2 stands on agv1's way and its process is killed at t = 1 s (for good): the world must
 # brake it and agv1 must get round it on what it last heard. agv3 drives beside them; its
 # process is killed at t = 2 s and started again at t = 4 s: it must rejoin and arrive.
-KILL = """
-name = "kill"
-duration_s = 90.0
-seed = 2
-[world]
-bounds = [-1.0, -2.0, 12.0, 5.0]
-[[agents]]
-id = "agv1"
-start = [0.0, 0.0, 0.0]
-goal = [10.0, 0.0]
-[[agents]]
-id = "agv2"
-start = [5.0, 0.0, 1.5708]
-goal = [5.0, 0.0]
-[[agents]]
-id = "agv3"
-start = [0.0, 3.0, 0.0]
-goal = [10.0, 3.0]
-[[faults]]
-kind = "kill_agent"
-at = 1.0
-duration = 1.0
-agents = ["agv2"]
-[[faults]]
-kind = "kill_agent"
-at = 2.0
-duration = 2.0
-agents = ["agv3"]
-restart = true
-"""
+# agv2's process dies on agv1's way; agv3's dies and is restarted (a file: the README's
+# dead-AGV figures come from `agv-fleet run` of it)
+KILL = (Path(__file__).parent / "scenarios" / "dead_agv_in_the_way.toml").read_text()
 
 KILL_WORLD = """
 name = "kill-world"
