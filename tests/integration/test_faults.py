@@ -92,6 +92,15 @@ def active(tick: int) -> str | None:
     return next((k for k, (a, b) in WINDOWS.items() if a <= tick < b), None)
 
 
+def fault_windows(events) -> dict:
+    """fault kind -> [(fault_start | fault_end, tick), ...] in the order the world sent them."""
+    window: dict = {}
+    for e in events:
+        if e["kind"] in ("fault_start", "fault_end"):
+            window.setdefault(e["detail"]["kind"], []).append((e["kind"], e["tick"]))
+    return window
+
+
 def read_log(path):
     links, senses, states, events, truth, stats = {}, defaultdict(dict), [], [], {}, {}
     for m, msg in McapLog(path).decoded():
@@ -218,10 +227,7 @@ def test_faults_injected_at_runtime_with_agv_fleet_inject(tmp_path):
         fleet.wait(timeout=120)
     assert fleet.returncode == 0, fleet.stderr.read() if fleet.stderr else ""
     links, senses, _, events, _, _ = read_log(out / "fleet.mcap")
-    window = {}
-    for e in events:
-        if e["kind"] in ("fault_start", "fault_end"):
-            window.setdefault(e["detail"]["kind"], []).append((e["kind"], e["tick"]))
+    window = fault_windows(events)
     assert set(window) == {"blackout", "partition"}, window
     (s0, b0), (e0, b1) = window["blackout"]
     (s1, p0), (e1, p1) = window["partition"]
@@ -256,10 +262,7 @@ def test_drop_loss_delay_injected_at_runtime_change_exactly_their_links(tmp_path
         fleet.wait(timeout=120)
     assert fleet.returncode == 0, fleet.stderr.read() if fleet.stderr else ""
     links, senses, _, events, truth, _ = read_log(out / "fleet.mcap")
-    window = {}
-    for e in events:
-        if e["kind"] in ("fault_start", "fault_end"):
-            window.setdefault(e["detail"]["kind"], []).append((e["kind"], e["tick"]))
+    window = fault_windows(events)
     assert set(window) == {"drop", "loss", "delay"}, window
     spans = {}
     for kind, marks in window.items():
