@@ -54,6 +54,18 @@ def _log(path):
     return events, truth, cmds, states
 
 
+def assert_held_at_rest(truth, agent: str, lost_tick: int, joined_tick: int) -> int:
+    """The world held `agent` lost and at rest from its braking distance after `lost_tick`
+    until it rejoined; returns the braking allowance in ticks."""
+    by_tick = {m["tick"]: m for m in truth}
+    brake_ticks = math.ceil(0.8 / 1.0 / 0.1) + 2                  # v_max / brake decel + slack
+    down = [by_tick[k] for k in range(lost_tick + brake_ticks, joined_tick) if k in by_tick]
+    assert down, f"{agent} was not down long enough to check the brake"
+    assert all(m["status"][agent] == "lost" and abs(m["agents"][agent][3]) < 1e-6
+               for m in down)
+    return brake_ticks
+
+
 def _run(tmp_path, text, *flags):
     (tmp_path / "s.toml").write_text(text)
     p = run("run", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out"), "--quiet",
@@ -74,13 +86,7 @@ def test_killed_agent_is_braked_avoided_and_a_restarted_one_rejoins(tmp_path):
     assert lost3["tick"] < end3["tick"] <= joined3["tick"]       # restarted after the fault
 
     # the world holds a lost AGV at rest: agv3 braked while its process was away
-    by_tick = {m["tick"]: m for m in truth}
-    brake_ticks = math.ceil(0.8 / 1.0 / 0.1) + 2                  # v_max / brake decel + slack
-    down = [by_tick[k] for k in range(lost3["tick"] + brake_ticks, joined3["tick"])
-            if k in by_tick]
-    assert down, "agv3 was not down long enough to check the brake"
-    assert all(m["status"]["agv3"] == "lost" and abs(m["agents"]["agv3"][3]) < 1e-6
-               for m in down)
+    brake_ticks = assert_held_at_rest(truth, "agv3", lost3["tick"], joined3["tick"])
     after = [m for m in truth if m["tick"] > lost3["tick"] + brake_ticks]
     assert all(m["status"]["agv2"] == "lost" and abs(m["agents"]["agv2"][3]) < 1e-6
                for m in after)
@@ -162,13 +168,7 @@ def test_kill_agent_and_kill_world_injected_at_runtime(tmp_path):
     joined2 = next(e for e in events if e["kind"] == "agent_joined" and e.get("a") == "agv2")
     assert start["tick"] <= lost2["tick"] and end["tick"] <= joined2["tick"]
     assert lost2["tick"] < joined2["tick"]
-    by_tick = {m["tick"]: m for m in truth}
-    brake_ticks = math.ceil(0.8 / 1.0 / 0.1) + 2                  # v_max / brake decel + slack
-    down = [by_tick[k] for k in range(lost2["tick"] + brake_ticks, joined2["tick"])
-            if k in by_tick]
-    assert down, "agv2 was not down long enough to check the brake"
-    assert all(m["status"]["agv2"] == "lost" and abs(m["agents"]["agv2"][3]) < 1e-6
-               for m in down)
+    assert_held_at_rest(truth, "agv2", lost2["tick"], joined2["tick"])
 
     assert summary["end_reason"] == "world_killed"
     assert any(e["kind"] == "fault_start" and e["detail"]["kind"] == "kill_world"
