@@ -153,7 +153,10 @@ def test_agv2_credentials_cannot_speak_for_others(secure, mode):
             rogue.put(K.state("agv2"), protocol.encode("state", **_state("agv2", i)))
             operator.put(K.faults, protocol.encode("faults", kind="blackout",
                                                    agents=["agv1"], duration=float(i)))
+        # wait for what the asserts below read: the recorder's copy of the operator's faults
+        # too, not only the world's (a CI run once failed on the recorder lagging the world)
         bus.wait_for(lambda b: len(b.of_type("state")) >= rounds
+                     and len(b.of_type("faults")) >= rounds
                      and len(faults_heard) >= rounds, 20, "AGV 2's own states and the faults")
         own_token = rogue.liveliness().declare_token(K.alive("agv2"))
         bus.wait_for(lambda b: "agv2" in b.alive, 20, "AGV 2's own token")
