@@ -16,6 +16,7 @@ from agv_agent.mapping.grid import DistanceField
 from agv_agent.odometry import Odometry
 from agv_agent.params import from_table
 from agv_agent.planner import PlannerParams, make_planner
+from agv_agent.planner.dwa import discs
 from agv_agent.planner.types import ARRIVED, STOPPED, NeighbourState, Plan, PlanContext
 from agv_agent.robot import RobotParams
 from agv_agent.tracker import MpcParams, MpcTracker, control_effort, pad_reference
@@ -121,9 +122,8 @@ class AgentBrain:
             from agv_agent.depth_codec import decode_depth
 
             depth = decode_depth(sense["depth"])
-            others = np.array([[n.pose[0], n.pose[1], n.radius] for n in neighbours])
             if depth is not None and self.mapper.update(depth, sense.get("intrinsics") or {},
-                                                        pose, others.reshape(-1, 3)):
+                                                        pose, discs(neighbours)):
                 c.frames += 1
                 self.field = self.mapper.field()
             else:   # undecodable, or not matching its intrinsics: dropped and counted

@@ -204,19 +204,22 @@ def classic_critics(params: PlannerParams, robot: RobotParams, extra_discs=None)
             VelocityCritic(params.velocity_weight)]
 
 
+def discs(neighbours) -> np.ndarray:
+    """Neighbours as discs (N, 3): x, y, radius."""
+    return np.asarray([(nb.pose[0], nb.pose[1], nb.radius) for nb in neighbours],
+                      dtype=float).reshape(-1, 3)
+
+
 def sensed_agv_discs(ctx: T.PlanContext) -> np.ndarray:
-    """Neighbours within r_s as discs (x, y, radius): what the camera shows of them."""
-    rows = [(nb.pose[0], nb.pose[1], nb.radius) for nb in ctx.neighbours
-            if math.hypot(nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1]) <= ctx.sense_range]
-    return np.asarray(rows, dtype=float).reshape(-1, 3)
+    """Neighbours within r_s as discs: what the camera shows of them."""
+    return discs(nb for nb in ctx.neighbours if math.hypot(
+        nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1]) <= ctx.sense_range)
 
 
 def stopped_discs(ctx: T.PlanContext) -> np.ndarray:
-    """Neighbours stopped for good (a vanished process's AGV, a collided one) as discs
-    (x, y, radius): the navigation path goes round them as round map obstacles."""
-    rows = [(nb.pose[0], nb.pose[1], nb.radius) for nb in ctx.neighbours
-            if nb.mode == T.STOPPED]
-    return np.asarray(rows, dtype=float).reshape(-1, 3)
+    """Neighbours stopped for good (a vanished process's AGV, a collided one) as discs: the
+    navigation path goes round them as round map obstacles."""
+    return discs(nb for nb in ctx.neighbours if nb.mode == T.STOPPED)
 
 
 def goal_distance(ctx: T.PlanContext) -> float:
