@@ -104,8 +104,9 @@ class DwaPlanner:
         self.nav_blocked = None
         self.nav = NavigationFunction(robot.radius, params.nav_resolution, params.nav_refresh_s,
                                       params.nav_lookahead, params.nav_clearance,
-                                      params.safety_margin) if params.heading_aim == "path" \
-            else None
+                                      params.safety_margin, params.nav_window,
+                                      params.nav_coarse_resolution) \
+            if params.heading_aim == "path" else None
 
     def approach_cap(self, ctx: T.PlanContext, goal) -> float:
         """Speed cap that makes the AGV arrive instead of orbiting: v <= sqrt(2 a d), and near
@@ -135,7 +136,7 @@ class DwaPlanner:
                 self.nav.refresh_offset_s = self.p.nav_refresh_s * (
                     zlib.crc32(ctx.agent_id.encode()) % 997) / 997
             blocked = None if self.nav_blocked is None else self.nav_blocked(ctx)
-            self.nav.update(ctx.field, goal, ctx.t, blocked)
+            self.nav.update(ctx.field, goal, ctx.t, blocked, ctx.pose)
             aim = self.nav.carrot(ctx.pose)
         if relaxed:
             cap = min(cap, self.p.recovery_speed)

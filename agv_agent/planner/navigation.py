@@ -6,6 +6,14 @@ navigation function is a coarse grid Dijkstra cost-to-go from the goal over cell
 clearance exceeds the robot radius; the carrot is the farthest point of the descending path
 within `lookahead` that is in line of sight. In free space it lies on the straight line to the
 goal, so the heading term is the classic one there.
+
+On a floor larger than `window` the fine grid covers only a window of that size around the AGV
+(issue 8: an agent's cost must not grow with the fleet's floor). Its border cells are seeded
+with a coarse cost-to-go of the whole floor (`coarse_resolution` cells, passable where any
+point of the cell has the clearance: optimistic, so it never closes a lane the fine grid
+would pass), and the fine Dijkstra runs from a virtual source joined to them. The window
+moves with the AGV; where the AGV's own cell is unreachable in it, the whole floor is
+searched, as on a small floor.
 """
 from __future__ import annotations
 
@@ -21,7 +29,8 @@ from agv_agent.planner.critics import field_lookup
 _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 
 
-def _grid_graph(free: np.ndarray, penalty: np.ndarray, res: float) -> csr_matrix:
+def _grid_graph(free: np.ndarray, penalty: np.ndarray, res: float,
+                seeds: tuple[np.ndarray, np.ndarray] | None = None) -> csr_matrix:
     """The 8-connected graph of the free cells, as CSR built straight from the grid.
 
     Edge u -> v (both free, v one of u's _NEIGHBOURS) weighs res * |step| * mean penalty of u
@@ -49,15 +58,28 @@ def _grid_graph(free: np.ndarray, penalty: np.ndarray, res: float) -> csr_matrix
     mask = np.ascontiguousarray(ok.reshape(k, n).T)
     data = np.ascontiguousarray(wgt.reshape(k, n).T)[mask]
     cols = np.ascontiguousarray(nbr.reshape(k, n).T)[mask]
-    return csr_matrix((data, cols, indptr), shape=(n, n))
+    if seeds is None:
+        return csr_matrix((data, cols, indptr), shape=(n, n))
+    cells, weights = seeds
+    data = np.concatenate([data, weights])
+    cols = np.concatenate([cols, np.asarray(cells, np.int32)])
+    indptr = np.append(indptr, indptr[-1] + len(cells))
+    return csr_matrix((data, cols, indptr), shape=(n + 1, n + 1))
 
 
 class NavigationFunction:
     """Cost-to-go grid towards one goal, rebuilt when the goal moves or the map is refreshed."""
 
     def __init__(self, radius: float, resolution: float = 0.1, refresh_s: float = 2.0,
-                 lookahead: float = 3.0, clearance: float = 0.0, sight_margin: float = 0.0):
+                 lookahead: float = 3.0, clearance: float = 0.0, sight_margin: float = 0.0,
+                 window: float = 0.0, coarse_resolution: float = 0.4):
         self.radius = radius
+        self.window = window                          # fine grid's extent [m]; 0 = whole floor
+        self.coarse_res = coarse_resolution           # cell of the whole-floor seed grid [m]
+        self.box = None                               # (r0, r1, c0, c1) of the fine grid on
+                                                      #   the whole floor's nav grid
+        self.windowed = False                         # box smaller than the floor
+        self.pose = None                              # the AGV's (x, y) at the last update
         self.sight_margin = sight_margin  # line of sight keeps this gap beyond the radius [m]
         self.clearance = clearance      # wanted gap beyond the radius along the path [m]
         self.grids: dict[float, np.ndarray] = {}
@@ -73,20 +95,23 @@ class NavigationFunction:
         self.blocked = np.zeros((0, 3))   # discs the path keeps out of (see update)
         self.blocked_key: tuple = ()
 
-    def update(self, field: DistanceField, goal, t: float, blocked=None) -> None:
+    def update(self, field: DistanceField, goal, t: float, blocked=None, pose=None) -> None:
         """blocked: (K, 3) discs x, y, radius that the path must keep out of as it keeps out
         of map obstacles: AGVs that are stopped for good (a dead process's AGV, braked by the
         world; a collided one). The map does not show them (the camera mapper masks every
         neighbour's returns; a prior map never had them), so without them the path, and the
         carrot on it, ran straight through a dead AGV and the heading term fought the detour.
-        A change in them rebuilds at once."""
+        A change in them rebuilds at once. pose: the AGV's, where the window goes (and an AGV
+        that nears the window's edge rebuilds it round itself at once)."""
         goal = (float(goal[0]), float(goal[1]))
         blocked = np.asarray(blocked if blocked is not None else (), float).reshape(-1, 3)
         blocked_key = tuple(np.round(blocked, 2).ravel().tolist())
         same_goal = self.goal is not None and math.hypot(goal[0] - self.goal[0],
                                                          goal[1] - self.goal[1]) < 1e-6
+        self.pose = None if pose is None else (float(pose[0]), float(pose[1]))
         if same_goal and blocked_key == self.blocked_key and (
-                id(field) == self.field_id or t - self.built_at < self.refresh_s):
+                id(field) == self.field_id or t - self.built_at < self.refresh_s) \
+                and not self._near_window_edge():
             return
         self.blocked, self.blocked_key = blocked, blocked_key
         # The first refresh comes early by this agent's own offset: every AGV of a fleet
@@ -97,11 +122,38 @@ class NavigationFunction:
         self.built_at = t - (self.refresh_offset_s if first else 0.0)
         self.build(field, goal)
 
-    def build(self, field: DistanceField, goal) -> None:
+    def build(self, field: DistanceField, goal, whole: bool = False) -> None:
         """Drop the old grids; the first `carrot` builds the one it needs."""
-        self.field, self.grids, self.downhill = field, {}, {}
-        self.origin = field.origin
+        self.field, self.grids, self.downhill, self.coarse = field, {}, {}, {}
+        h0, w0 = field.dist.shape
+        nx = int(math.ceil(w0 * field.resolution / self.res))
+        ny = int(math.ceil(h0 * field.resolution / self.res))
+        self.box = (0, ny, 0, nx)
+        if self.window > 0 and not whole and self.pose is not None:
+            m = int(math.ceil(self.window / self.res))
+            if nx > m or ny > m:
+                r = int(math.floor((self.pose[1] - field.origin[1]) / self.res)) - m // 2
+                c = int(math.floor((self.pose[0] - field.origin[0]) / self.res)) - m // 2
+                r0 = min(max(r, 0), max(ny - m, 0))
+                c0 = min(max(c, 0), max(nx - m, 0))
+                self.box = (r0, min(r0 + m, ny), c0, min(c0 + m, nx))
+        self.windowed = self.box != (0, ny, 0, nx)
+        self.full_shape = (ny, nx)
+        self.origin = (field.origin[0] + self.box[2] * self.res,
+                       field.origin[1] + self.box[0] * self.res)
         self.cost = self.grid(self.radius + self.clearance)
+
+    def _near_window_edge(self) -> bool:
+        """The AGV is within the carrot's lookahead (+0.5 m) of a window edge that is not the
+        floor's: the path beyond would soon be cut off."""
+        if not self.windowed or self.pose is None:
+            return False
+        r0, r1, c0, c1 = self.box
+        ny, nx = self.full_shape
+        r, c = self.cell(self.pose)
+        m = int(math.ceil((self.lookahead + 0.5) / self.res))
+        return ((r0 > 0 and r < m) or (r1 < ny and r >= (r1 - r0) - m)
+                or (c0 > 0 and c < m) or (c1 < nx and c >= (c1 - c0) - m))
 
     def grid(self, need: float) -> np.ndarray:
         if need not in self.grids:
@@ -129,22 +181,85 @@ class NavigationFunction:
         return self.downhill[need]
 
     def dijkstra(self, field: DistanceField, goal, need: float) -> np.ndarray:
-        h0, w0 = field.dist.shape
-        ext_x, ext_y = w0 * field.resolution, h0 * field.resolution
-        self.origin = field.origin
-        nx, ny = int(math.ceil(ext_x / self.res)), int(math.ceil(ext_y / self.res))
-        xs = self.origin[0] + (np.arange(nx) + 0.5) * self.res
-        ys = self.origin[1] + (np.arange(ny) + 0.5) * self.res
+        r0, r1, c0, c1 = self.box
+        ny_all, nx_all = self.full_shape
+        xs = field.origin[0] + (np.arange(c0, c1) + 0.5) * self.res
+        ys = field.origin[1] + (np.arange(r0, r1) + 0.5) * self.res
         gx, gy = np.meshgrid(xs, ys)
         clear = self.gap(field, gx, gy)
         free = clear > need
-        gr, gc = self.cell(goal)
-        gr, gc = min(max(gr, 0), ny - 1), min(max(gc, 0), nx - 1)
-        free[gr, gc] = True
+        # the goal's cell on the whole floor's grid (clamped into it)
+        gr = min(max(int(math.floor((goal[1] - field.origin[1]) / self.res)), 0), ny_all - 1)
+        gc = min(max(int(math.floor((goal[0] - field.origin[0]) / self.res)), 0), nx_all - 1)
         # edge weight: length, plus a mild push away from walls so the path keeps to the middle
         penalty = 1.0 + 2.0 * np.clip(0.4 - (clear - need), 0.0, 0.4)
-        graph = _grid_graph(free, penalty, self.res)
-        return dijkstra(graph, directed=True, indices=int(gr * nx + gc)).reshape(ny, nx)
+        ny, nx = free.shape
+        if r0 <= gr < r1 and c0 <= gc < c1:
+            free[gr - r0, gc - c0] = True
+            graph = _grid_graph(free, penalty, self.res)
+            source = int((gr - r0) * nx + (gc - c0))
+        else:
+            graph = _grid_graph(free, penalty, self.res, self._seeds(field, goal, need, free))
+            source = ny * nx
+        return dijkstra(graph, directed=True, indices=source)[:ny * nx].reshape(ny, nx)
+
+    def _seeds(self, field: DistanceField, goal, need: float, free: np.ndarray):
+        """The window's free border cells (on sides inside the floor) and their coarse
+        cost-to-go: the virtual source's edges."""
+        r0, r1, c0, c1 = self.box
+        ny_all, nx_all = self.full_shape
+        ny, nx = free.shape
+        rim = np.zeros_like(free)
+        rim[0, :] |= r0 > 0
+        rim[-1, :] |= r1 < ny_all
+        rim[:, 0] |= c0 > 0
+        rim[:, -1] |= c1 < nx_all
+        rr, cc = np.nonzero(rim & free)
+        coarse, k = self.coarse_grid(field, goal, need)
+        x = field.origin[0] + (c0 + cc + 0.5) * self.res
+        y = field.origin[1] + (r0 + rr + 0.5) * self.res
+        cres = k * field.resolution
+        ci = np.clip(((y - field.origin[1]) / cres).astype(int), 0, coarse.shape[0] - 1)
+        cj = np.clip(((x - field.origin[0]) / cres).astype(int), 0, coarse.shape[1] - 1)
+        w = coarse[ci, cj]
+        # a border cell in a coarse cell the coarse grid closed: its cheapest open neighbour,
+        # one coarse cell on (a fine lane may run along a coarse cell's edge)
+        pad = np.pad(coarse, 1, constant_values=np.inf)
+        around = np.min([pad[ci + 1 + di, cj + 1 + dj] for di in (-1, 0, 1) for dj in (-1, 0, 1)],
+                        axis=0) + cres
+        w = np.where(np.isfinite(w), w, around)
+        ok = np.isfinite(w)
+        # a tiny floor: csgraph may take an explicit zero for no edge
+        return (rr[ok] * nx + cc[ok]).astype(np.int32), w[ok] + 1e-6
+
+    def coarse_grid(self, field: DistanceField, goal, need: float):
+        """Cost-to-go of the whole floor on k x k blocks of the field's cells, and k. A block
+        is open where any of its cells has clearance > need (a max-pool of the field), and
+        where the blocked discs leave room at its centre give or take half its diagonal."""
+        if need not in self.coarse:
+            k = max(1, int(round(self.coarse_res / field.resolution)))
+            h, w = field.dist.shape
+            hb, wb = -(-h // k), -(-w // k)
+            d = np.full((hb * k, wb * k), -np.inf, np.float32)
+            d[:h, :w] = field.dist
+            clear = d.reshape(hb, k, wb, k).max(axis=(1, 3)).astype(float)
+            cres = k * field.resolution
+            if len(self.blocked):
+                cx = field.origin[0] + (np.arange(wb) + 0.5) * cres
+                cy = field.origin[1] + (np.arange(hb) + 0.5) * cres
+                gx, gy = np.meshgrid(cx, cy)
+                for bx, by, br in self.blocked:
+                    clear = np.minimum(clear, np.hypot(gx - bx, gy - by) - br
+                                       + cres * math.sqrt(0.5))
+            free = clear > need
+            gr = min(max(int((goal[1] - field.origin[1]) // cres), 0), hb - 1)
+            gc = min(max(int((goal[0] - field.origin[0]) // cres), 0), wb - 1)
+            free[gr, gc] = True
+            penalty = 1.0 + 2.0 * np.clip(0.4 - (clear - need), 0.0, 0.4)
+            graph = _grid_graph(free, penalty, cres)
+            cost = dijkstra(graph, directed=True, indices=int(gr * wb + gc)).reshape(hb, wb)
+            self.coarse[need] = (cost, k)
+        return self.coarse[need]
 
     def gap(self, field: DistanceField, x, y) -> np.ndarray:
         """Distance to the nearest map obstacle or blocked disc at world points."""
@@ -191,19 +306,25 @@ class NavigationFunction:
             need = self.radius
             cost = self.grid(need)
             rc = self.start_cell(cost, pose)
+        if rc is None and self.windowed:
+            # cut off from the window's border seeds (the coarse grid was too hopeful, or the
+            # way out leaves the window): search the whole floor, as on a small floor
+            self.build(self.field, self.goal, whole=True)
+            return self.carrot(pose)
         if rc is None:
             return None
         r, c = rc
         nx = cost.shape[1]
         nxt = self.descent(need)
-        path = [(r, c)]
-        i = r * nx + c
+        path = [r * nx + c]
         for _ in range(int(self.lookahead / self.res) + 2):
-            i = int(nxt[i])
+            i = int(nxt[path[-1]])
             if i < 0:
                 break
-            path.append(divmod(i, nx))
-        pts = np.array([self.centre(p) for p in path])
+            path.append(i)
+        rows, cols = np.divmod(np.array(path), nx)
+        pts = np.stack([self.origin[0] + (cols + 0.5) * self.res,
+                        self.origin[1] + (rows + 0.5) * self.res], axis=1)   # as centre()
         p0 = np.asarray(pose[:2], dtype=float)
         gl = np.asarray(self.goal)
         if np.hypot(*(pts[-1] - gl)) < self.res and np.hypot(*(gl - p0)) <= self.lookahead:

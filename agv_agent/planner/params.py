@@ -29,6 +29,9 @@ class PlannerParams:
     nav_refresh_s: float = 2.0       # rebuild the cost-to-go at most this often for a new map [s]
     nav_lookahead: float = 3.0       # carrot distance along the path [m]
     nav_clearance: float = 0.1       # the path keeps this gap beyond the radius where it can [m]
+    nav_window: float = 14.0         # on a larger floor the fine grid is this window round the
+                                     #   AGV, seeded by a coarse grid; 0 = always whole [m]
+    nav_coarse_resolution: float = 0.4   # that coarse grid's cell [m]
 
     # --- obstacles ----------------------------------------------------------------------------
     safety_margin: float = 0.05      # extra clearance kept from map obstacles [m]
@@ -65,3 +68,9 @@ class PlannerParams:
     make_way_timeout_s: float = 15.0 # give up making way for one neighbour after this [s]
     yield_timeout_s: float = 25.0    # give up waiting/retreating for one neighbour after this [s]
     priority_cooldown_s: float = 5.0 # ...and ignore that conflict for this long [s]
+
+    def __post_init__(self):
+        if not (self.nav_resolution > 0 and self.nav_coarse_resolution > 0):
+            raise ValueError("planner nav_resolution and nav_coarse_resolution must be > 0")
+        if self.nav_window < 0:
+            raise ValueError("planner nav_window must be >= 0 (0 = the whole floor)")
