@@ -26,11 +26,13 @@ from scipy.sparse.csgraph import dijkstra
 from agv_agent.mapping.grid import DistanceField
 from agv_agent.planner.critics import field_lookup
 
+COARSE_REFRESHS = 5     # the coarse grid is rebuilt every this many window refreshes
 _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 
 
 def _grid_graph(free: np.ndarray, penalty: np.ndarray, res: float,
-                seeds: tuple[np.ndarray, np.ndarray] | None = None) -> csr_matrix:
+                seeds: tuple[np.ndarray, np.ndarray] | None = None,
+                edge_ok: np.ndarray | None = None) -> csr_matrix:
     """The 8-connected graph of the free cells, as CSR built straight from the grid.
 
     Edge u -> v (both free, v one of u's _NEIGHBOURS) weighs res * |step| * mean penalty of u
@@ -50,6 +52,8 @@ def _grid_graph(free: np.ndarray, penalty: np.ndarray, res: float,
     for i, (dr, dc) in enumerate(_NEIGHBOURS):
         there = (slice(1 + dr, 1 + dr + ny), slice(1 + dc, 1 + dc + nx))
         np.logical_and(free, free_p[there], out=ok[i])
+        if edge_ok is not None:
+            ok[i] &= edge_ok[i]
         nbr[i] = idx_p[there]
         np.add(penalty, pen_p[there], out=wgt[i])
         wgt[i] *= 0.5 * (res * math.hypot(dr, dc))
@@ -80,6 +84,8 @@ class NavigationFunction:
                                                       #   the whole floor's nav grid
         self.windowed = False                         # box smaller than the floor
         self.pose = None                              # the AGV's (x, y) at the last update
+        self.coarse: dict = {}                        # need -> (coarse cost-to-go, k)
+        self.coarse_key, self.coarse_t = None, -math.inf
         self.sight_margin = sight_margin  # line of sight keeps this gap beyond the radius [m]
         self.clearance = clearance      # wanted gap beyond the radius along the path [m]
         self.grids: dict[float, np.ndarray] = {}
@@ -124,7 +130,13 @@ class NavigationFunction:
 
     def build(self, field: DistanceField, goal, whole: bool = False) -> None:
         """Drop the old grids; the first `carrot` builds the one it needs."""
-        self.field, self.grids, self.downhill, self.coarse = field, {}, {}, {}
+        self.field, self.grids, self.downhill = field, {}, {}
+        # The coarse grid only guides the window's border from afar: it is kept for
+        # COARSE_REFRESHS refreshes of the (always fresh) window, for the same goal and discs
+        key = (goal, self.blocked_key)
+        if key != self.coarse_key or self.built_at - self.coarse_t >= \
+                COARSE_REFRESHS * self.refresh_s or whole:
+            self.coarse, self.coarse_key, self.coarse_t = {}, key, self.built_at
         h0, w0 = field.dist.shape
         nx = int(math.ceil(w0 * field.resolution / self.res))
         ny = int(math.ceil(h0 * field.resolution / self.res))
@@ -233,33 +245,72 @@ class NavigationFunction:
         return (rr[ok] * nx + cc[ok]).astype(np.int32), w[ok] + 1e-6
 
     def coarse_grid(self, field: DistanceField, goal, need: float):
-        """Cost-to-go of the whole floor on k x k blocks of the field's cells, and k. A block
-        is open where any of its cells has clearance > need (a max-pool of the field), and
-        where the blocked discs leave room at its centre give or take half its diagonal."""
+        """Cost-to-go of the whole floor on k x k blocks of the field's cells, and k.
+
+        A block stands for its most open cell (its clearance is the block's, so a lane
+        narrower than a block keeps its blocks open), and two neighbouring blocks are joined
+        where the straight line between those cells keeps clearance > need. The line check
+        matters with camera maps: they hold only the surfaces the camera saw, so a rack is a
+        thin wall with unknown (free) space behind it, and blocks open on both sides of it
+        would otherwise be joined straight through it."""
         if need not in self.coarse:
             k = max(1, int(round(self.coarse_res / field.resolution)))
             h, w = field.dist.shape
             hb, wb = -(-h // k), -(-w // k)
             d = np.full((hb * k, wb * k), -np.inf, np.float32)
             d[:h, :w] = field.dist
-            clear = d.reshape(hb, k, wb, k).max(axis=(1, 3)).astype(float)
-            cres = k * field.resolution
-            if len(self.blocked):
-                cx = field.origin[0] + (np.arange(wb) + 0.5) * cres
-                cy = field.origin[1] + (np.arange(hb) + 0.5) * cres
-                gx, gy = np.meshgrid(cx, cy)
-                for bx, by, br in self.blocked:
-                    clear = np.minimum(clear, np.hypot(gx - bx, gy - by) - br
-                                       + cres * math.sqrt(0.5))
+            blocks = d.reshape(hb, k, wb, k).transpose(0, 2, 1, 3).reshape(hb, wb, k * k)
+            best = blocks.argmax(axis=2)
+            rr = np.arange(hb)[:, None] * k + best // k          # the most open cell
+            cc = np.arange(wb)[None, :] * k + best % k
+            clear = np.take_along_axis(blocks, best[..., None], axis=2)[..., 0].astype(float)
+            res = field.resolution
+            px, py = field.origin[0] + (cc + 0.5) * res, field.origin[1] + (rr + 0.5) * res
+            for bx, by, br in self.blocked:
+                clear = np.minimum(clear, np.hypot(px - bx, py - by) - br)
             free = clear > need
-            gr = min(max(int((goal[1] - field.origin[1]) // cres), 0), hb - 1)
-            gc = min(max(int((goal[0] - field.origin[0]) // cres), 0), wb - 1)
+            gr = min(max(int((goal[1] - field.origin[1]) // (k * res)), 0), hb - 1)
+            gc = min(max(int((goal[0] - field.origin[0]) // (k * res)), 0), wb - 1)
             free[gr, gc] = True
+            edge_ok = self._sight_lines(field, rr, cc, need)
             penalty = 1.0 + 2.0 * np.clip(0.4 - (clear - need), 0.0, 0.4)
-            graph = _grid_graph(free, penalty, cres)
+            graph = _grid_graph(free, penalty, k * res, edge_ok=edge_ok)
             cost = dijkstra(graph, directed=True, indices=int(gr * wb + gc)).reshape(hb, wb)
             self.coarse[need] = (cost, k)
         return self.coarse[need]
+
+    def _sight_lines(self, field: DistanceField, rr: np.ndarray, cc: np.ndarray,
+                     need: float) -> np.ndarray:
+        """(8, hb, wb): whether the line from each block's cell (rr, cc) to each neighbour's
+        keeps clearance > need, sampled at about every field cell (nearest cell)."""
+        hb, wb = rr.shape
+        w = field.dist.shape[1]
+        # samples at most ~2.8 cells apart: a wall between two of them is within 1.4 cells of
+        # one, nearer than any need (>= the radius, several cells)
+        n = max(2, int(round(self.coarse_res / field.resolution)) + 1)
+        s = np.linspace(0.0, 1.0, n)
+        rp = np.pad(rr, 1, mode="edge")
+        cp = np.pad(cc, 1, mode="edge")
+        ok = np.zeros((len(_NEIGHBOURS), hb, wb), bool)
+        flat = field.dist.ravel()
+        for i, (dr, dc) in enumerate(_NEIGHBOURS):
+            j = _NEIGHBOURS.index((-dr, -dc))
+            if j < i:                          # the same line seen from the other end
+                ok[i] = np.pad(ok[j], 1)[1 + dr:1 + dr + hb, 1 + dc:1 + dc + wb]
+                continue
+            r1 = rp[1 + dr:1 + dr + hb, 1 + dc:1 + dc + wb]
+            c1 = cp[1 + dr:1 + dr + hb, 1 + dc:1 + dc + wb]
+            # points between two grid cells: always on the grid, no bounds check needed
+            sr = np.rint(rr[..., None] + s * (r1 - rr)[..., None]).astype(np.int64)
+            sc = np.rint(cc[..., None] + s * (c1 - cc)[..., None]).astype(np.int64)
+            along = flat.take(sr * w + sc)
+            if len(self.blocked):
+                x = field.origin[0] + (sc + 0.5) * field.resolution
+                y = field.origin[1] + (sr + 0.5) * field.resolution
+                for bx, by, br in self.blocked:
+                    along = np.minimum(along, np.hypot(x - bx, y - by) - br)
+            ok[i] = along.min(axis=2) > need
+        return ok
 
     def gap(self, field: DistanceField, x, y) -> np.ndarray:
         """Distance to the nearest map obstacle or blocked disc at world points."""

@@ -117,6 +117,24 @@ def test_a_single_lane_through_the_window_border_leads_on():
     assert sealed.carrot(pose) is None
 
 
+def test_the_coarse_grid_does_not_see_through_a_thin_wall():
+    """A camera map holds only the surfaces the camera saw: a rack is a one-cell wall with
+    unknown (free) space behind it. Blocks open on both sides must not be joined through it,
+    or the window's border seeds promise a way through and the AGV heads for a dead end."""
+    occ = np.zeros((120, 600), bool)         # 30 x 6 m
+    occ[64, 20:] = True                      # a wall at y = 3.2 m (on a block edge), open at x < 1 m
+    fld = DistanceField.from_occupancy(occ, (0.0, 0.0), 0.05)
+    pose, goal = np.array([5.0, 1.5, 0.0]), (27.0, 4.5)
+    n = nav(14.0)
+    n.update(fld, goal, 0.0, None, pose)
+    assert n.windowed
+    c = n.carrot(pose)
+    assert c is not None and c[0] < pose[0] - 1.0      # back to the gap, not on to x = 14
+    whole = nav(0.0)
+    whole.update(fld, goal, 0.0, None, pose)
+    assert whole.carrot(pose)[0] < pose[0] - 1.0      # as the whole floor's search says
+
+
 def test_bad_window_parameters_name_the_key():
     with pytest.raises(ParamError, match="planner"):
         from_table(PlannerParams, {"nav_window": -1.0}, "planner")
