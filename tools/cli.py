@@ -16,7 +16,7 @@ from pathlib import Path
 
 BENCHES = {  # name -> module under agv_tools.bench
     "planner": "planner", "lockstep": "lockstep", "mpc": "mpc", "perception": "perception",
-    "recorder": "recorder", "fleet": "fleet", "host": "host",
+    "recorder": "recorder", "fleet": "fleet", "host": "host", "nav": "nav",
 }
 # commands whose module provides add_arguments(parser) and main(args) -> int
 PLUGIN_COMMANDS = {

@@ -140,3 +140,17 @@ def test_bad_window_parameters_name_the_key():
         from_table(PlannerParams, {"nav_window": -1.0}, "planner")
     with pytest.raises(ParamError, match="planner"):
         from_table(PlannerParams, {"nav_coarse_resolution": 0.0}, "planner")
+
+
+def test_bench_nav_prints_a_row_per_floor():
+    import argparse
+    import json
+
+    from agv_tools.bench import nav as bench_nav
+
+    out = bench_nav.run(argparse.Namespace(agents="16", poses=4, seed=0))
+    json.dumps(out)
+    (row,) = out["rows"]
+    assert row["agents"] == 16 and row["floor_m"] == [21.0, 21.2] and row["poses"] == 4
+    assert row["whole_ms_p50"] > 0 and row["window_ms_p50"] > 0
+    assert row["window_kept_coarse_ms_p50"] > 0 and row["regret_m_max"] < 0.2
