@@ -220,7 +220,7 @@ class NavigationFunction:
         cost-to-go: the virtual source's edges."""
         r0, r1, c0, c1 = self.box
         ny_all, nx_all = self.full_shape
-        ny, nx = free.shape
+        nx = free.shape[1]
         rim = np.zeros_like(free)
         rim[0, :] |= r0 > 0
         rim[-1, :] |= r1 < ny_all
