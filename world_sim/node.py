@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import gc
 import queue
-import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -43,7 +42,6 @@ class WorldOptions:
     phases: str = "staggered"              # realtime: agents' control phases, staggered | aligned
     profile: str | None = None             # write a cProfile of the main loop to this file
     cmd_watchdog_ticks: int = 3            # realtime: brake an AGV whose command is this old
-    gil_switch_s: float = 0.0005           # sys.setswitchinterval (see run_world)
 
 
 @dataclass
@@ -372,11 +370,6 @@ class WorldNode:
 
 def run_world(scenario: Scenario, conf: zenoh.Config, opts: WorldOptions,
               stop: threading.Event) -> int:
-    # Every command arrives in a zenoh thread that needs the GIL, one after the other, while
-    # the main thread renders and integrates. With CPython's default 5 ms switch interval each
-    # waited up to 5 ms: a 16-AGV fleet's commands took up to ~80 ms to land, and the world
-    # counted answers that had long arrived as deadline misses (as agent.node does, 0.5 ms).
-    sys.setswitchinterval(opts.gil_switch_s)
     node = WorldNode(scenario, opts, stop)
     with zenoh.open(conf) as session:
         if opts.profile is None:

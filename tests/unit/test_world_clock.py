@@ -1,8 +1,6 @@
 """The world's period in substeps (the realtime clock's building block) and control phases."""
 import collections
 
-import pytest
-
 from world_sim.scenario import load_scenario, parse_scenario
 from world_sim.sim import WorldSim
 from world_sim.warehouse import warehouse
@@ -45,41 +43,3 @@ def test_staggered_phases_spread_the_fleet_evenly_over_the_period():
     count = collections.Counter(sim.phase(a.id) for a in sim.scenario.agents)
     assert set(count) == set(range(sim.substeps))
     assert max(count.values()) - min(count.values()) <= 1
-
-
-def test_the_world_hands_the_gil_to_command_callbacks_every_half_millisecond(monkeypatch):
-    """Commands land in zenoh threads that need the GIL while the main loop renders; at
-    CPython's 5 ms default a 16-AGV fleet's commands queued for tens of ms (false misses)."""
-    import sys
-    import threading
-
-    import zenoh
-
-    from world_sim import node
-
-    seen = {}
-
-    class FakeSession:
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exc):
-            return False
-
-    class FakeNode:
-        def __init__(self, *args):
-            pass
-
-        def run(self, session):
-            seen["switch"] = sys.getswitchinterval()
-            return 0
-
-    monkeypatch.setattr(node, "WorldNode", FakeNode)
-    monkeypatch.setattr(zenoh, "open", lambda conf: FakeSession())
-    before = sys.getswitchinterval()
-    try:
-        opts = node.WorldOptions()
-        assert node.run_world(None, None, opts, threading.Event()) == 0
-    finally:
-        sys.setswitchinterval(before)
-    assert seen["switch"] == pytest.approx(opts.gil_switch_s) and opts.gil_switch_s <= 0.001
