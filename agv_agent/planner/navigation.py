@@ -9,11 +9,14 @@ goal, so the heading term is the classic one there.
 
 On a floor larger than `window` the fine grid covers only a window of that size around the AGV
 (issue 8: an agent's cost must not grow with the fleet's floor). Its border cells are seeded
-with a coarse cost-to-go of the whole floor (`coarse_resolution` cells, passable where any
-point of the cell has the clearance: optimistic, so it never closes a lane the fine grid
-would pass), and the fine Dijkstra runs from a virtual source joined to them. The window
+with a coarse cost-to-go of the whole floor (`coarse_resolution` blocks, each standing for
+its most open cell, joined where the sight line between those cells keeps the clearance: see
+coarse_grid), and the fine Dijkstra runs from a virtual source joined to them. The window
 moves with the AGV; where the AGV's own cell is unreachable in it, the whole floor is
-searched, as on a small floor.
+searched, as on a small floor. The coarse grid only ranks the ways out of the window (inside
+it the path is the fine grid's), but a wrong ranking sends the AGV at a wall: a first,
+max-pooled version joined blocks through racks' seen faces, and overloaded 32-AGV runs of it
+collided (README, "Benchmarks").
 """
 from __future__ import annotations
 
