@@ -102,10 +102,7 @@ class DwaPlanner:
         # ctx -> (K, 3) discs the navigation path keeps out of; the classic DWA knows no
         # other AGVs, the improved planner sets it (stopped_discs)
         self.nav_blocked = None
-        self.nav = NavigationFunction(robot.radius, params.nav_resolution, params.nav_refresh_s,
-                                      params.nav_lookahead, params.nav_clearance,
-                                      params.safety_margin, params.nav_window,
-                                      params.nav_coarse_resolution) \
+        self.nav = NavigationFunction.from_params(params, robot.radius) \
             if params.heading_aim == "path" else None
 
     def approach_cap(self, ctx: T.PlanContext, goal) -> float:

@@ -33,6 +33,12 @@ COARSE_REFRESHS = 5     # the coarse grid is rebuilt every this many window refr
 _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 
 
+def _wall_penalty(clear: np.ndarray, need: float) -> np.ndarray:
+    """Edge weight factor: length, plus a mild push away from walls so the path keeps to the
+    middle (up to 1.8x within 0.4 m of the needed clearance)."""
+    return 1.0 + 2.0 * np.clip(0.4 - (clear - need), 0.0, 0.4)
+
+
 def _grid_graph(free: np.ndarray, penalty: np.ndarray, res: float,
                 seeds: tuple[np.ndarray, np.ndarray] | None = None,
                 edge_ok: np.ndarray | None = None) -> csr_matrix:
@@ -76,6 +82,15 @@ def _grid_graph(free: np.ndarray, penalty: np.ndarray, res: float,
 
 class NavigationFunction:
     """Cost-to-go grid towards one goal, rebuilt when the goal moves or the map is refreshed."""
+
+    @classmethod
+    def from_params(cls, params, radius: float, window: float | None = None):
+        """From PlannerParams' nav_* keys (the line of sight keeps the DWA's safety_margin);
+        window overrides nav_window."""
+        return cls(radius, params.nav_resolution, params.nav_refresh_s, params.nav_lookahead,
+                   params.nav_clearance, params.safety_margin,
+                   params.nav_window if window is None else window,
+                   params.nav_coarse_resolution)
 
     def __init__(self, radius: float, resolution: float = 0.1, refresh_s: float = 2.0,
                  lookahead: float = 3.0, clearance: float = 0.0, sight_margin: float = 0.0,
@@ -206,8 +221,7 @@ class NavigationFunction:
         # the goal's cell on the whole floor's grid (clamped into it)
         gr = min(max(int(math.floor((goal[1] - field.origin[1]) / self.res)), 0), ny_all - 1)
         gc = min(max(int(math.floor((goal[0] - field.origin[0]) / self.res)), 0), nx_all - 1)
-        # edge weight: length, plus a mild push away from walls so the path keeps to the middle
-        penalty = 1.0 + 2.0 * np.clip(0.4 - (clear - need), 0.0, 0.4)
+        penalty = _wall_penalty(clear, need)
         ny, nx = free.shape
         if r0 <= gr < r1 and c0 <= gc < c1:
             free[gr - r0, gc - c0] = True
@@ -276,7 +290,7 @@ class NavigationFunction:
             gc = min(max(int((goal[0] - field.origin[0]) // (k * res)), 0), wb - 1)
             free[gr, gc] = True
             edge_ok = self._sight_lines(field, rr, cc, need)
-            penalty = 1.0 + 2.0 * np.clip(0.4 - (clear - need), 0.0, 0.4)
+            penalty = _wall_penalty(clear, need)
             graph = _grid_graph(free, penalty, k * res, edge_ok=edge_ok)
             cost = dijkstra(graph, directed=True, indices=int(gr * wb + gc)).reshape(hb, wb)
             self.coarse[need] = (cost, k)

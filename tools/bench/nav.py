@@ -29,12 +29,6 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=0)
 
 
-def _nav(params: PlannerParams, radius: float, window: float) -> NavigationFunction:
-    return NavigationFunction(radius, params.nav_resolution, params.nav_refresh_s,
-                              params.nav_lookahead, params.nav_clearance, params.safety_margin,
-                              window, params.nav_coarse_resolution)
-
-
 def _timed(nav: NavigationFunction, field, goal, pose) -> tuple[float, np.ndarray | None]:
     t0 = time.perf_counter()
     nav.update(field, goal, 0.0, None, pose)
@@ -57,7 +51,8 @@ def floor_row(n: int, poses: int, seed: int) -> dict:
             continue
         pose = np.array([origin[0] + (c + 0.5) * 0.05, origin[1] + (r + 0.5) * 0.05, 0.0])
         goal = tuple(sc["agents"][len(whole_ms) % len(sc["agents"])]["goal"])
-        whole, win = _nav(params, radius, 0.0), _nav(params, radius, params.nav_window)
+        whole = NavigationFunction.from_params(params, radius, window=0.0)
+        win = NavigationFunction.from_params(params, radius)
         ms, best = _timed(whole, field, goal, pose)
         whole_ms.append(ms)
         ms, carrot = _timed(win, field, goal, pose)
