@@ -16,7 +16,7 @@ from agv_agent.mapping.grid import DistanceField
 from agv_agent.odometry import Odometry
 from agv_agent.params import from_table
 from agv_agent.planner import PlannerParams, make_planner
-from agv_agent.planner.dwa import discs
+from agv_agent.planner.dwa import discs, heard_recently
 from agv_agent.planner.types import ARRIVED, STOPPED, NeighbourState, Plan, PlanContext
 from agv_agent.robot import RobotParams
 from agv_agent.tracker import MpcParams, MpcTracker, control_effort, pad_reference
@@ -74,9 +74,11 @@ class AgentBrain:
         self.dt = 1.0 / float(world["control_hz"])
         self.comm_range = float(world["comm_range"])
         self.sense_range = float(sections.get("camera", {}).get("range_max", 2.5))
-        self.planner = make_planner(self.kinds["planner"],
-                                    from_table(PlannerParams, sections["planner"], "planner"),
-                                    self.robot)
+        planner_params = from_table(PlannerParams, sections["planner"], "planner")
+        self.planner = make_planner(self.kinds["planner"], planner_params, self.robot)
+        # the camera mapper masks the returns of the AGVs it knows where they are, not those
+        # of ghosts (states too old to say where): those may stand where a real obstacle is
+        self.forget_s = planner_params.stale_forget_s
         self.tracker = None
         if self.kinds["tracker"] == "mpc":
             self.tracker = MpcTracker(from_table(MpcParams, sections["tracker"], "tracker"),
@@ -123,7 +125,8 @@ class AgentBrain:
 
             depth = decode_depth(sense["depth"])
             if depth is not None and self.mapper.update(depth, sense.get("intrinsics") or {},
-                                                        pose, discs(neighbours)):
+                                                        pose, discs(heard_recently(
+                                                            neighbours, self.forget_s))):
                 c.frames += 1
                 self.field = self.mapper.field()
             else:   # undecodable, or not matching its intrinsics: dropped and counted

@@ -185,6 +185,9 @@ class ImprovedPlanner(DwaPlanner):
         self.nav_blocked = stopped_discs
 
     def plan(self, ctx: T.PlanContext) -> T.Plan:
+        heard = heard_recently(ctx.neighbours, self.p.stale_forget_s)
+        if len(heard) != len(ctx.neighbours):
+            ctx = dataclasses.replace(ctx, neighbours=heard)
         decision = self.rules.decide(ctx)
         if decision.hold:
             return self.stop_plan(ctx, decision.mode)
@@ -206,6 +209,17 @@ def discs(neighbours) -> np.ndarray:
     """Neighbours as discs (N, 3): x, y, radius."""
     return np.asarray([(nb.pose[0], nb.pose[1], nb.radius) for nb in neighbours],
                       dtype=float).reshape(-1, 3)
+
+
+def heard_recently(neighbours, forget_s: float) -> list:
+    """The neighbours whose information is at most `forget_s` old. An older state says nothing
+    any more about where that AGV is: the link keeps the last state of an AGV that left radio
+    range for good, and used as a disc, a hide point or a priority conflict it is a ghost. In
+    warehouse-8 seed 3 an AGV yielded 25 s to a higher one's 16-40 s old state, then stood
+    35 s pinned between a rack corner and that state's disc (the other AGV had arrived 12 m
+    away). A vanished AGV is no ghost: the link hands it on as stopped, with age 0, where
+    the world brakes it; the camera map shows any AGV the radio does not."""
+    return [nb for nb in neighbours if nb.age_s <= forget_s]
 
 
 def sensed_agv_discs(ctx: T.PlanContext) -> np.ndarray:

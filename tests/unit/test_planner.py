@@ -519,3 +519,24 @@ def test_only_the_improved_planner_routes_round_stopped_agvs():
 
     assert make_planner("improved").nav_blocked is stopped_discs
     assert make_planner("baseline").nav_blocked is None
+
+
+def test_a_state_older_than_stale_forget_is_no_ghost():
+    """warehouse-8 seed 3: the last state of a higher AGV heard 16-40 s before, long since
+    arrived elsewhere, made an AGV yield at a crossing for 25 s and then pinned it between a
+    rack corner and that state's disc. Past `stale_forget_s` a state counts for nothing; a
+    fresh one at the same place still makes the AGV yield and keeps it off the disc."""
+    p = PlannerParams()
+    me = dict(pose=(0.0, -2.0, math.pi / 2), v=0.6, goal=(0, 5), agent_id="low", priority=1)
+    crossing = dict(pose=(-2.0, 0.0, 0.0), v=0.6, prio=2, nid="high", goal=(5, 0))
+    for age, mode in ((0.1, T.YIELDING), (p.stale_forget_s + 0.1, T.DRIVING)):
+        plan = make_planner("improved").plan(
+            ctx_at(**me, neighbours=[neighbour(**crossing, age=age)]))
+        assert plan.mode == mode, age
+    # a ghost standing right in front: its disc would make every sample ahead illegal
+    ahead = dict(pose=(0.0, -1.45, -math.pi / 2), prio=2, nid="high")
+    fresh = make_planner("improved").plan(ctx_at(**me, neighbours=[neighbour(**ahead)]))
+    ghost = make_planner("improved").plan(
+        ctx_at(**me, neighbours=[neighbour(**ahead, age=p.stale_forget_s + 5.0)]))
+    cut = [sum(pl.rejected.get(k, 0) for k in ("collision", "agv_reach")) for pl in (fresh, ghost)]
+    assert cut[0] > 0 and cut[1] == 0 and ghost.v > fresh.v
