@@ -18,6 +18,7 @@ from agv_agent.params import from_table
 from agv_agent.planner import PlannerParams, make_planner
 from agv_agent.planner.dwa import discs, heard_recently
 from agv_agent.planner.types import ARRIVED, STOPPED, NeighbourState, Plan, PlanContext
+from agv_agent.planner.window import dynamic_window
 from agv_agent.robot import RobotParams
 from agv_agent.tracker import MpcParams, MpcTracker, control_effort, pad_reference
 from world_sim.geometry import Bounds, rasterize
@@ -100,7 +101,8 @@ class AgentBrain:
         self.u_prev = np.zeros(2)
         self.prev_ref = None
         self.counters = Counters()
-        self.last_plan: Plan | None = None
+        self.last_plan: Plan | None = None   # the planner's last plan (not a held one)
+        self.plan_age = 0                # control cycles since the last plan was made
 
     # ------------------------------------------------------------------
     def step(self, sense: dict, neighbours: list[NeighbourState],
@@ -120,6 +122,7 @@ class AgentBrain:
 
         t_map = time.perf_counter()
         cpu_map = time.thread_time()
+        new_frame = False
         if self.mapper is not None and sense.get("depth") is not None:
             from agv_agent.depth_codec import decode_depth
 
@@ -128,6 +131,7 @@ class AgentBrain:
                                                         pose, discs(heard_recently(
                                                             neighbours, self.forget_s))):
                 c.frames += 1
+                new_frame = True
                 self.field = self.mapper.field()
             else:   # undecodable, or not matching its intrinsics: dropped and counted
                 c.bad_frames += 1
@@ -139,10 +143,17 @@ class AgentBrain:
                           neighbours=neighbours, comm_range=self.comm_range,
                           sense_range=self.sense_range, want_scores=want_scores)
         t_plan = time.perf_counter()
-        plan = self.planner.plan(ctx)
-        plan_ms = (time.perf_counter() - t_plan) * 1e3
-        if plan.n_admissible == 0:
-            c.no_admissible += 1
+        if self._plan_due(new_frame):
+            plan = self.planner.plan(ctx)
+            self.last_plan, self.plan_age = plan, 0
+            plan_ms = (time.perf_counter() - t_plan) * 1e3
+            c.plan_ms.append(plan_ms)
+            if plan.n_admissible == 0:
+                c.no_admissible += 1
+        else:
+            self.plan_age += 1
+            plan = self._held_plan(ctx)
+            plan_ms = 0.0
         if sense.get("halted"):
             plan.mode = STOPPED
 
@@ -168,24 +179,44 @@ class AgentBrain:
             self.prev_ref = plan.trajectory[0] if len(plan.trajectory) else None
         c.effort += control_effort(np.stack([self.u_prev, u]))
         self.u_prev = u
-        self.last_plan = plan
 
         cycle_ms = (time.perf_counter() - t0) * 1e3
         cpu_end = time.thread_time()
         for stage, ms in zip(STAGES, (cpu_plan - cpu_map, cpu_track - cpu_plan,
                                       cpu_end - cpu_track, cpu_end - cpu0)):
             c.stage_cpu_ms[stage].append(ms * 1e3)
-        c.plan_ms.append(plan_ms)
         c.cycle_ms.append(cycle_ms)
         state = {
             "id": self.id, "tick": sense["tick"], "t": sense["t"],
             "pose": [float(pose[0]), float(pose[1]), float(math.remainder(pose[2], 2 * math.pi))],
             "v": float(v_now), "w": float(w_now), "vd": [float(x) for x in plan.vd],
             "radius": self.robot.radius, "priority": self.priority, "mode": plan.mode,
-            "goal": [float(self.goal[0]), float(self.goal[1])], "plan_ms": plan_ms,
+            "goal": [float(self.goal[0]), float(self.goal[1])],
         }
+        if self.plan_age == 0:      # a plan was made this cycle (held cycles report none)
+            state["plan_ms"] = plan_ms
         return StepOutput(float(u[0]), float(u[1]), state, plan, predicted,
                           {"plan_ms": plan_ms, "map_ms": map_ms, "cycle_ms": cycle_ms})
+
+    def _plan_due(self, new_frame: bool) -> bool:
+        """Plan this cycle? Every cycle with replan_every = 1. Otherwise every replan_every-th,
+        preferring cycles without a camera frame: at 5 Hz frames and 10 Hz control a cycle
+        then either maps or plans, and no cycle does both (the p99 cycle is what misses
+        deadlines). The map only changes with a frame, so the plan after it loses nothing."""
+        every = self.planner.p.replan_every
+        if self.last_plan is None or every == 1:
+            return True
+        return self.plan_age + 1 >= every + (1 if new_frame and self.plan_age + 1 == every
+                                             else 0)
+
+    def _held_plan(self, ctx: PlanContext) -> Plan:
+        """Between plans: the last plan's trajectory from where this cycle starts on it, its
+        mode, and the V_d reachable from the velocity now (what neighbours are told)."""
+        last = self.last_plan
+        traj = last.trajectory[min(self.plan_age, len(last.trajectory) - 1):]
+        vd = dynamic_window(ctx.v, ctx.w, self.robot, self.planner.core.window_time(ctx))
+        return Plan(v=last.v, w=last.w, trajectory=traj, mode=last.mode, vd=vd,
+                    n_samples=0, n_admissible=last.n_admissible, rejected={})
 
     def stats(self) -> dict:
         """Flat counters for the `stats` message."""

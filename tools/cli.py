@@ -35,27 +35,49 @@ PLUGIN_COMMANDS = {
 GENERATED = {"warehouse": "shelf rows, single- and two-lane aisles; size grows with --agents N"}
 
 
-def _materialise(arg: str, agents: int | None, seed: int | None, out: Path) -> str:
-    """A generated scenario (`warehouse`) becomes a TOML file in the run's folder, so the world
-    process, a later rerun and the user all read the same scenario."""
-    if arg not in GENERATED:
-        if agents is not None:
-            print(f"error: --agents applies to generated scenarios ({', '.join(GENERATED)}), "
-                  f"not to {arg}", file=sys.stderr)
-            raise SystemExit(2)
-        return arg
+def _materialise(arg: str, agents: int | None, seed: int | None, out: Path,
+                 settings=()) -> str:
+    """A generated scenario (`warehouse`), or any scenario changed by `--set`, becomes a TOML
+    file in the run's folder, so the world process, a later rerun and the user all read the
+    same scenario."""
     import tomli_w
 
-    from world_sim.warehouse import warehouse
+    from world_sim.scenario import ScenarioError, apply_settings, parse_scenario, scenario_data
 
-    n = 8 if agents is None else agents
-    if n < 1:
-        print("error: --agents must be >= 1", file=sys.stderr)
+    if arg not in GENERATED and agents is not None:
+        print(f"error: --agents applies to generated scenarios ({', '.join(GENERATED)}), "
+              f"not to {arg}", file=sys.stderr)
         raise SystemExit(2)
+    if arg not in GENERATED and not settings:
+        return arg
+    try:
+        if arg in GENERATED:
+            from world_sim.warehouse import warehouse
+
+            n = 8 if agents is None else agents
+            if n < 1:
+                print("error: --agents must be >= 1", file=sys.stderr)
+                raise SystemExit(2)
+            data = warehouse(n, seed or 0)
+        else:
+            data, _ = scenario_data(arg)
+        if settings:   # checked before the run's folder exists, and named as the user wrote it
+            data = apply_settings(data, settings)
+            parse_scenario(data, f"{arg} with --set {' --set '.join(settings)}")
+    except ScenarioError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
     out.mkdir(parents=True, exist_ok=True)
     path = out / "scenario.toml"
-    path.write_text(tomli_w.dumps(warehouse(n, seed or 0)))
+    path.write_text(tomli_w.dumps(data))
     return str(path)
+
+
+def add_set_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", action="append", default=[], metavar="TABLE.KEY=VALUE",
+                   help="change a fleet-wide scenario parameter, repeatable: e.g. "
+                        "planner.replan_every=2, mapping.pixel_stride=2 (tables: planner, "
+                        "tracker, mapping, camera, localisation, robot)")
 
 
 def _scenario_or_exit(arg: str, **overrides):
@@ -107,7 +129,7 @@ def cmd_scenarios(args) -> int:
 def cmd_run(args) -> int:
     from agv_tools.launcher import RunOptions, install_stop_handlers, print_table, run_fleet
 
-    scenario = _materialise(args.scenario, args.agents, args.seed, Path(args.out))
+    scenario = _materialise(args.scenario, args.agents, args.seed, Path(args.out), args.set)
     sc = _scenario_or_exit(scenario, **_overrides(args))
     stop = threading.Event()
     install_stop_handlers(stop)
@@ -165,7 +187,13 @@ def cmd_agent(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    result = args.bench_module.run(args)
+    from world_sim.scenario import ScenarioError
+
+    try:
+        result = args.bench_module.run(args)
+    except ScenarioError as exc:        # a bad --set, named
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     print(json.dumps(result))
     return 0
 
@@ -224,6 +252,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                    help="the world and every agent write a cProfile (thread CPU time) of "
                         "their loops to OUT/profile/NAME.prof (read with `python -m pstats`)")
     _add_kind_flags(p)
+    add_set_argument(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("world", help="run the world process (physics, cameras, radio)")

@@ -13,6 +13,7 @@ and prints the table. Every run is a real `agv-fleet run` (world + one process p
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import os
 import sys
@@ -66,6 +67,27 @@ def add_arguments(parser) -> None:
     parser.add_argument("--trackers", default=None,
                         help="paper: trackers to compare, e.g. none,mpc (default: the "
                              "scenario's, mpc)")
+    from agv_tools.cli import add_set_argument
+
+    add_set_argument(parser)
+
+
+def with_settings(jobs: list[Job], settings, out: Path) -> list[Job]:
+    """`--set`: every scenario of the suite, changed, as a TOML file in DIR/scenarios_set."""
+    if not settings:
+        return jobs
+    from world_sim.scenario import apply_settings, load_scenario, scenario_data
+
+    folder = out / "scenarios_set"
+    folder.mkdir(parents=True, exist_ok=True)
+    paths: dict[str, str] = {}
+    for sc in dict.fromkeys(j.scenario for j in jobs):
+        data, _ = scenario_data(sc)
+        path = folder / f"{Path(sc).stem}.toml"
+        path.write_text(tomli_w.dumps(apply_settings(data, settings)))
+        load_scenario(str(path))          # a bad value fails here, before any run starts
+        paths[sc] = str(path)
+    return [dataclasses.replace(j, scenario=paths[j.scenario]) for j in jobs]
 
 
 def jobs_for(args, out: Path) -> list[Job]:
@@ -199,7 +221,13 @@ def print_table(rows: list[dict], stream=sys.stdout) -> None:
 def main(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = jobs_for(args, out)
+    from world_sim.scenario import ScenarioError
+
+    try:
+        jobs = with_settings(jobs_for(args, out), args.set, out)
+    except ScenarioError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     n_jobs = args.jobs or max(1, (os.cpu_count() or 2) // 2)
     rows = []
     with ThreadPoolExecutor(max_workers=n_jobs) as pool:

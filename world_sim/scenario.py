@@ -376,6 +376,42 @@ def builtin_path(name: str) -> Path:
 
 def load_scenario(name_or_path: str) -> Scenario:
     """A built-in name (`paper-random`) or a path to a TOML file."""
+    data, path = scenario_data(name_or_path)
+    return parse_scenario(data, str(path))
+
+
+# tables `--set` may change: the fleet-wide parameter sections and the robot
+SETTABLE = (*SECTIONS, "robot")
+
+
+def apply_settings(data: dict, settings) -> dict:
+    """`--set TABLE.KEY=VALUE` (repeatable) on a scenario's raw tables: the fleet-wide
+    [planner], [tracker], [mapping], [camera], [localisation] and [robot] defaults (an
+    agent's own table still wins). VALUE is a TOML value (2, 0.5, true, "arc"); a bare word
+    is taken as a string. Returns a new dict; the scenario checks the values when parsed."""
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
+    for item in settings or ():
+        target, eq, raw = str(item).partition("=")
+        table, dot, key = target.strip().partition(".")
+        if not (eq and dot and key) or "." in key:
+            raise ScenarioError(f"--set {item}: expected TABLE.KEY=VALUE, e.g. "
+                                f"planner.replan_every=2")
+        if table not in SETTABLE:
+            raise ScenarioError(f"--set {item}: no table {table!r} (one of "
+                                f"{', '.join(SETTABLE)})")
+        try:
+            value = tomllib.loads(f"v = {raw.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw.strip()
+        out.setdefault(table, {})
+        if not isinstance(out[table], dict):
+            raise ScenarioError(f"--set {item}: [{table}] is not a table in this scenario")
+        out[table][key] = value
+    return out
+
+
+def scenario_data(name_or_path: str) -> tuple[dict, Path]:
+    """The raw TOML tables of a built-in name or a file, and the file they came from."""
     path = Path(name_or_path)
     if not path.exists():
         if name_or_path in builtin_names():
@@ -390,7 +426,7 @@ def load_scenario(name_or_path: str) -> Scenario:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{path}: cannot read: {exc}") from None
-    return parse_scenario(data, str(path))
+    return data, path
 
 
 def agent_config(sc: Scenario, agent_id: str) -> dict:

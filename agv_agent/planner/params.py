@@ -11,6 +11,8 @@ class PlannerParams:
     w_samples: int = 21              # angular velocity samples (odd keeps the current w exact)
     horizon_steps: int = 30          # rollout length in control periods (predict horizon)
     window_time: float = 0.0         # t in eq 10 [s]; 0 -> the control period ctx.dt
+    replan_every: int = 1            # plan every n-th control cycle; the MPC tracks the last
+                                     #   plan in between (2 for big fleets on few cores)
 
     # --- evaluation function weights (eq 13 / eq 16, paper values) ------------------------------
     heading_weight: float = 0.5      # alpha
@@ -70,6 +72,9 @@ class PlannerParams:
     priority_cooldown_s: float = 5.0 # ...and ignore that conflict for this long [s]
 
     def __post_init__(self):
+        if not (isinstance(self.replan_every, int) and 1 <= self.replan_every <= 5):
+            raise ValueError("planner replan_every must be an integer from 1 to 5 (control "
+                             "cycles per plan; the rollout must outlast the wait)")
         if not (self.nav_resolution > 0 and self.nav_coarse_resolution > 0):
             raise ValueError("planner nav_resolution and nav_coarse_resolution must be > 0")
         if self.nav_window < 0:

@@ -47,3 +47,36 @@ def test_summary_reports_the_agents_counters():
     a = b.summary()["agents"]["agv1"]
     assert (a["mpc_fallbacks"], a["control_effort"], a["tracking_error_mean_m"]) == (
         3, 0.25, 0.004)
+
+
+def test_replan_every_2_plans_every_other_cycle_and_the_mpc_tracks_in_between(tmp_path):
+    brain = _brain(tmp_path, "\n[planner]\nreplan_every = 2\n", "mpc")
+    made = []
+    plan = brain.planner.plan
+    brain.planner.plan = lambda ctx: made.append(ctx.t) or plan(ctx)
+    outs = [brain.step({"tick": k, "t": k * brain.dt, "enc": [0, 0]}, []) for k in range(10)]
+    assert len(made) == 5 and brain.stats()["mpc_solves"] == 10
+    held = outs[1]
+    # the held plan is the last one from the next step on, and a state reports no plan time
+    assert (held.plan.trajectory == outs[0].plan.trajectory[1:]).all()
+    assert "plan_ms" in outs[0].state and "plan_ms" not in held.state
+    assert held.plan.mode == outs[0].plan.mode and held.v > 0.0
+
+
+def test_plans_go_to_the_cycles_without_a_camera_frame(tmp_path):
+    brain = _brain(tmp_path, "\n[planner]\nreplan_every = 2\n", "mpc")
+    brain.last_plan = object()            # a plan exists: only the schedule is asked
+    due = []
+    for k in range(12):
+        frame = k % 2 == 0                # 5 Hz frames at 10 Hz control
+        d = brain._plan_due(frame)
+        brain.plan_age = 0 if d else brain.plan_age + 1
+        due.append(d)
+    assert not any(d for k, d in enumerate(due) if k % 2 == 0)    # never on a frame cycle
+    assert sum(due) == 6                                          # still every other cycle
+
+
+def test_replan_every_out_of_range_names_the_file_and_key(tmp_path):
+    from world_sim.scenario import ScenarioError
+    with pytest.raises(ScenarioError, match=r"pillar\.toml: planner: .*replan_every"):
+        _brain(tmp_path, "\n[planner]\nreplan_every = 0\n", "mpc")

@@ -170,3 +170,45 @@ def test_cli_bad_scenario_exits_2_with_one_line(tmp_path, capsys, edit, key):
     assert exc.value.code == 2 and "Traceback" not in err
     assert err.count("\n") == 1 and f"bad.toml: {key}:" in err
     assert not (tmp_path / "out").exists()
+
+
+def test_set_changes_fleet_wide_tables_and_an_agents_own_table_still_wins(tmp_path):
+    from world_sim.scenario import apply_settings, parse_scenario, scenario_data
+
+    data, _ = scenario_data("paper-random")
+    data["agents"][0]["planner"] = {"replan_every": 3}
+    changed = apply_settings(data, ["planner.replan_every=2", "planner.dist_mode=clearance",
+                                    "mapping.pixel_stride = 2", "robot.v_max=0.5"])
+    assert "replan_every" not in data.get("planner", {})          # the input is not changed
+    sc = parse_scenario(changed, "x.toml")
+    own, *rest = sc.agents
+    assert own.sections["planner"].replan_every == 3
+    assert {a.sections["planner"].replan_every for a in rest} == {2}
+    assert {a.sections["planner"].dist_mode for a in sc.agents} == {"clearance"}
+    assert {a.sections["mapping"].pixel_stride for a in sc.agents} == {2}
+    assert {a.robot.v_max for a in sc.agents} == {0.5}
+
+
+@pytest.mark.parametrize("item, says", [("planner", "TABLE.KEY=VALUE"),
+                                        ("plan.replan_every=2", "no table 'plan'"),
+                                        ("planner.a.b=1", "TABLE.KEY=VALUE")])
+def test_a_bad_set_is_named(item, says):
+    from world_sim.scenario import apply_settings
+
+    with pytest.raises(ScenarioError, match=f"--set {item}: .*{says}"):
+        apply_settings({}, [item])
+
+
+def test_cli_run_set_writes_the_changed_scenario_and_refuses_a_bad_value(tmp_path, capsys):
+    from agv_tools.cli import _materialise, main
+
+    path = _materialise("paper-random", None, None, tmp_path / "ok",
+                        ["planner.replan_every=2"])
+    assert load_scenario(path).agents[0].sections["planner"].replan_every == 2
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "paper-random", "--out", str(tmp_path / "bad"),
+              "--set", "planner.replan_every=0"])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "Traceback" not in err
+    assert "paper-random with --set planner.replan_every=0: planner:" in err
+    assert not (tmp_path / "bad").exists()

@@ -47,14 +47,18 @@ def add_arguments(parser) -> None:
     parser.add_argument("--pixel-stride", type=int, default=None, metavar="N",
                         help="[mapping] pixel_stride of every AGV (default: the scenario's, 1)")
     parser.add_argument("--seed", type=int, default=0)
+    from agv_tools.cli import add_set_argument
+
+    add_set_argument(parser)
 
 
 def run(args) -> dict:
     from agv_tools.launcher import RunOptions, run_fleet
 
-    from world_sim.scenario import load_scenario
+    from world_sim.scenario import apply_settings, load_scenario
     from world_sim.warehouse import warehouse
 
+    apply_settings({}, args.set)     # a bad --set fails before any fleet starts
     rows = []
     for n in [int(x) for x in str(args.agents).split(",") if x]:
         with tempfile.TemporaryDirectory() as tmp:
@@ -62,6 +66,7 @@ def run(args) -> dict:
             data = warehouse(n, args.seed, duration_s=args.seconds)
             if args.pixel_stride:
                 data["mapping"] = {"pixel_stride": args.pixel_stride}
+            data = apply_settings(data, args.set)
             path.write_text(tomli_w.dumps(data))
             sc = load_scenario(str(path)).with_overrides(mapping=args.map_kind)
             opts = RunOptions(scenario_arg=str(path), out=Path(tmp) / "run",
@@ -119,4 +124,4 @@ def run(args) -> dict:
             "sim_s": s["sim_time_s"], "rtf": s["timing"]["rtf"],
             "collisions": len(s["collisions"]),
         })
-    return {"map": args.map_kind or "camera", "rows": rows}
+    return {"map": args.map_kind or "camera", "settings": list(args.set), "rows": rows}
