@@ -24,6 +24,7 @@ PLUGIN_COMMANDS = {
     "replay": ("replay", "re-publish a recorded MCAP log onto Zenoh"),
     "view": ("viewer", "convert an MCAP log to a rerun recording (.rrd)"),
     "summarize": ("summarize", "recompute summary.json from an MCAP log"),
+    "trace": ("trace", "re-run one AGV's brain on its recorded inputs: why it did what it did"),
     "export": ("foxglove", "export an MCAP log that Foxglove opens (JSON channels)"),
     "eval": ("evaluate", "batch evaluation: baseline vs improved, random suites, dropouts"),
     "inject": ("inject", "inject a fault into a running fleet"),

@@ -1,26 +1,55 @@
 """The paper's claims with the full default stack (improved DWA, MPC, camera maps), with real
 processes: the single-lane corridor and crossroad end with success and no collision, and so
-does the random field of figure 3."""
+does the random field of figure 3. `agv-fleet trace` re-runs an AGV of the corridor run from
+the log and reproduces its commands exactly."""
+import json
+
 import pytest
-from fleet import run_fleet
+from fleet import run, run_fleet
 
 pytestmark = pytest.mark.integration
 
 
-@pytest.mark.parametrize("scenario", ["corridor-single-lane", "crossroad-single-lane",
-                                      "paper-random"])
-def test_improved_planner_succeeds_without_collision(tmp_path, scenario):
-    s = run_fleet(scenario, tmp_path)
+def assert_succeeded(s: dict) -> None:
     assert s["planner"] == "improved"
     assert s["collisions"] == [], s["collisions"]
     assert s["success"], {i: (a["reached"], a["time_s"]) for i, a in s["agents"].items()}
     assert s["min_separation_m"] > 0
 
 
-def test_single_lane_corridor_makes_the_lower_priority_agv_give_way(tmp_path):
-    s = run_fleet("corridor-single-lane", tmp_path)
+@pytest.fixture(scope="module")
+def corridor(tmp_path_factory):
+    out = tmp_path_factory.mktemp("corridor")
+    return out, run_fleet("corridor-single-lane", out)
+
+
+@pytest.mark.parametrize("scenario", ["crossroad-single-lane", "paper-random"])
+def test_improved_planner_succeeds_without_collision(tmp_path, scenario):
+    assert_succeeded(run_fleet(scenario, tmp_path))
+
+
+def test_improved_planner_succeeds_in_the_single_lane_corridor(corridor):
+    assert_succeeded(corridor[1])
+
+
+def test_single_lane_corridor_makes_the_lower_priority_agv_give_way(corridor):
+    s = corridor[1]
     # agv2 has the lower priority: it must spend time yielding or retreating, agv1 must not
     low = s["agents"]["agv2"]["modes"]
     high = s["agents"]["agv1"]["modes"]
     assert low.get("retreating", 0) + low.get("yielding", 0) > 0, low
     assert high.get("retreating", 0) == 0, high
+
+
+def test_trace_reproduces_the_run_and_names_whom_the_agv_gives_way_to(corridor):
+    out, s = corridor
+    p = run("trace", str(out), "--agent", "agv2", "--json", "--every", "0.1")
+    assert p.returncode == 0, p.stderr
+    *cycles, last = [json.loads(line) for line in p.stdout.splitlines()]
+    check = last["check"]
+    assert check["first_divergence_tick"] is None, check
+    assert check["exact"] == check["commands"] >= 0.9 * s["sim_time_s"] * 10
+    gives_way = [c for c in cycles if c["mode"] in ("retreating", "yielding")]
+    assert gives_way and all(c["rules"].get("retreat_from", {}).get("id") == "agv1"
+                             or "agv1" in c["rules"].get("yield_at_crossing_to", {})
+                             for c in gives_way), gives_way[:3]

@@ -222,3 +222,11 @@ def test_snapshot_png_draws_the_same_log(fleet_log, tmp_path):
     result = render_snapshot(fleet_log, out, at=2.0)
     assert result["at"] == 2.0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
+
+
+def test_trace_says_what_is_missing(tmp_path, capsys):
+    from agv_tools.cli import main
+
+    assert main(["trace", str(tmp_path), "--agent", "agv1"]) == 2
+    err = capsys.readouterr().err
+    assert "fleet.mcap: no log" in err and "--no-record" in err

@@ -1,0 +1,217 @@
+"""Re-run one AGV's brain offline on what it received in a recorded run, and say why it acted.
+
+  agv-fleet trace RUN_DIR --agent agv6                    every 2 s of sim time
+  agv-fleet trace RUN_DIR --agent agv6 --from 30 --to 60 --every 0.5
+  agv-fleet trace RUN_DIR --agent agv6 --json             one JSON object per line
+
+Each printed cycle: the pose, the mode and command, how many samples were admissible and what
+cut the others, the priority rules' state (whom it yields to, retreats from or makes way for),
+and every neighbour the planner was handed, with the age of its information.
+
+The brain is the agent's own (`AgentBrain`, from the config the world would give it); its
+inputs are the log's sense messages for that AGV and everyone's state messages, passed through
+its own link layer as the lockstep runtime does (the states of tick k-1 before sense k). A
+lockstep run is deterministic, so the trace must reproduce the recorded commands exactly; the
+last line says whether it did, which is the check that what you read is what the AGV did. A
+realtime run's message timing is not in the log, so its trace may drift from the record.
+
+The scenario is RUN_DIR/scenario.toml (generated and `--set` runs write it), else --scenario,
+else the built-in the log names; the seed and the planner/tracker/map kinds come from the log.
+Needs the run's fleet.mcap with its sense messages (the default recording has them).
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+from agv_tools.recorder import McapLog
+
+from agv_agent.brain import AgentBrain
+from agv_agent.link import LinkLayer
+from agv_agent.protocol import Keys
+
+
+def add_arguments(p) -> None:
+    p.add_argument("run_dir", help="a run's output folder (holds fleet.mcap)")
+    p.add_argument("--agent", required=True, help="the AGV to trace, e.g. agv6")
+    p.add_argument("--scenario", help="scenario name or TOML (default: RUN_DIR/scenario.toml, "
+                                      "else the built-in the log names)")
+    p.add_argument("--from", dest="t_from", type=float, default=0.0, metavar="S",
+                   help="start printing at sim time S (default 0)")
+    p.add_argument("--to", dest="t_to", type=float, default=math.inf, metavar="S",
+                   help="stop at sim time S (default: the end)")
+    p.add_argument("--every", type=float, default=2.0, help="print every S sim s (default 2)")
+    p.add_argument("--ns", default="agv", help="key prefix of the run (default agv)")
+    p.add_argument("--json", action="store_true", help="one JSON object per line")
+
+
+class TraceError(Exception):
+    """What stops a trace, said so the user knows what to do."""
+
+
+def load_run(run_dir: Path, agent: str, scenario: str | None, ns: str):
+    """(brain config, start event, the agent's senses, states by sender, recorded commands)."""
+    from world_sim.scenario import ScenarioError, agent_config, load_scenario
+
+    log_path = run_dir / "fleet.mcap"
+    if not log_path.exists():
+        raise TraceError(f"{log_path}: no log (was the run recorded? `agv-fleet run` records "
+                         f"unless --no-record)")
+    keys = Keys(ns)
+    start, senses, cmds = None, [], {}
+    states: dict[str, list[dict]] = defaultdict(list)
+    for m, msg in McapLog(log_path).decoded():
+        if m.msg_type == "events" and msg.get("kind") == "start" and start is None:
+            start = msg.get("detail") or {}
+        elif m.msg_type == "sense" and m.key == keys.sense(agent):
+            senses.append(msg)
+        elif m.msg_type == "cmd" and m.key == keys.cmd(agent):
+            cmds[msg["tick"]] = (msg["v"], msg["w"])
+        elif m.msg_type == "state" and not msg.get("hello"):
+            states[msg["id"]].append(msg)
+    if start is None:
+        raise TraceError(f"{log_path}: no start event in the log (namespace {ns!r}? pass --ns)")
+    info = start.get("agents_info", {})
+    if agent not in info:
+        raise TraceError(f"no AGV {agent!r} in this run (AGVs: {', '.join(sorted(info))})")
+    if not senses:
+        raise TraceError(f"{log_path}: no sense messages of {agent} (recorded without them?)")
+    path = scenario or (str(run_dir / "scenario.toml") if (run_dir / "scenario.toml").exists()
+                        else start.get("scenario"))
+    try:
+        kinds = info[agent].get("kinds", {})
+        sc = load_scenario(path).with_overrides(seed=start.get("seed"), **{
+            k: kinds.get(k) for k in ("planner", "tracker", "mapping")})
+    except ScenarioError as exc:
+        raise TraceError(f"{exc} (pass the run's scenario with --scenario)") from None
+    cfg = agent_config(sc, agent)
+    cfg["world"]["mode"] = start.get("mode", "lockstep")
+    for q in states.values():
+        q.sort(key=lambda s: s["tick"])
+    return cfg, start, senses, states, cmds
+
+
+def rules_state(brain: AgentBrain, t: float) -> dict:
+    """What the priority rules are doing now (improved planner only)."""
+    rules = getattr(brain.planner, "rules", None)
+    if rules is None:
+        return {}
+    out = {}
+    if rules.retreat is not None:
+        r = rules.retreat
+        out["retreat_from"] = {"id": r.other, "since_s": round(t - r.since, 1),
+                               "waiting": r.waiting,
+                               "to": None if r.target is None else [round(float(x), 2)
+                                                                    for x in r.target]}
+    if rules.make_way is not None:
+        m = rules.make_way
+        out["make_way_for"] = {"id": m.other, "since_s": round(t - m.since, 1),
+                               "waiting": m.waiting, "to": [round(float(x), 2) for x in m.target]}
+    if rules.yield_since:
+        out["yield_at_crossing_to"] = {k: round(t - v, 1) for k, v in rules.yield_since.items()}
+    live = {k: round(v - t, 1) for k, v in rules.cooldown.items() if v > t}
+    if live:
+        out["ignoring_for_s"] = live
+    return out
+
+
+def trace(cfg: dict, senses: list[dict], states: dict[str, list[dict]], t_from: float,
+          t_to: float, every: float):
+    """Yield one record per printed cycle, then a final {"check": ...} record."""
+    brain = AgentBrain(cfg)
+    me = cfg["agent"]["id"]
+    link = LinkLayer(me, int(cfg["world"]["seed"]), v_max=float(cfg["agent"]["robot"]["v_max"]))
+    fed = {tx: 0 for tx in states}
+    forget_s = brain.forget_s            # older states the planner does not use (ghosts)
+    produced = {}
+    next_print = t_from
+    for sense in senses:
+        tick, t = sense["tick"], sense["t"]
+        if t > t_to:
+            break
+        for tx, q in states.items():        # what the lockstep runtime waits for: tick - 1
+            i = fed[tx]
+            while i < len(q) and q[i]["tick"] <= tick - 1:
+                link.receive(q[i])
+                i += 1
+            fed[tx] = i
+        neighbours = link.deliver(tick, t, sense["hear"], brain.dt)
+        out = brain.step(sense, neighbours)
+        produced[tick] = (out.v, out.w)
+        if t + 1e-9 >= next_print:
+            next_print = t + every
+            plan, pose = out.plan, out.state["pose"]
+            yield {
+                "t": round(t, 2), "tick": tick, "pose": [round(x, 3) for x in pose],
+                "mode": out.state["mode"], "v": round(out.v, 3), "w": round(out.w, 3),
+                "planned": "plan_ms" in out.state,
+                "admissible": [plan.n_admissible, plan.n_samples],
+                "cut": {k: n for k, n in plan.rejected.items() if n},
+                "rules": rules_state(brain, t),
+                "neighbours": [{"id": nb.id, "priority": nb.priority, "mode": nb.mode,
+                                "age_s": round(nb.age_s, 1), "ignored": nb.age_s > forget_s,
+                                "distance_m": round(math.hypot(nb.pose[0] - pose[0],
+                                                               nb.pose[1] - pose[1]), 2)}
+                               for nb in neighbours],
+            }
+    yield {"check": produced}
+
+
+def compare(produced: dict, recorded: dict) -> dict:
+    """How many of the recorded commands the trace reproduced exactly, and the first that not."""
+    common = sorted(set(produced) & set(recorded))
+    first = next((k for k in common if produced[k] != recorded[k]), None)
+    out = {"commands": len(common), "exact": sum(produced[k] == recorded[k] for k in common),
+           "first_divergence_tick": first}
+    if first is not None:
+        out["recorded"], out["traced"] = recorded[first], produced[first]
+    return out
+
+
+def _line(r: dict) -> str:
+    x, y, th = r["pose"]
+    cut = ", ".join(f"{k} {n}" for k, n in r["cut"].items()) or "-"
+    adm = f"{r['admissible'][0]}/{r['admissible'][1]}" if r["planned"] else "held"
+    head = (f"t={r['t']:7.1f}  ({x:6.2f}, {y:6.2f}, {th:5.2f})  {r['mode']:<10} "
+            f"v {r['v']:5.2f} w {r['w']:5.2f}  admissible {adm:<8} cut: {cut}")
+    lines = [head]
+    if r["rules"]:
+        lines.append("           rules: " + json.dumps(r["rules"]))
+    if r["neighbours"]:
+        lines.append("           heard: " + "  ".join(
+            f"{n['id']} p{n['priority']} {n['mode']} {n['distance_m']} m, {n['age_s']} s old"
+            + (" (ignored)" if n["ignored"] else "") for n in r["neighbours"]))
+    return "\n".join(lines)
+
+
+def main(args) -> int:
+    try:
+        cfg, start, senses, states, recorded = load_run(Path(args.run_dir), args.agent,
+                                                        args.scenario, args.ns)
+    except TraceError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    produced = {}
+    for r in trace(cfg, senses, states, args.t_from, args.t_to, args.every):
+        if "check" in r:
+            produced = r["check"]
+            continue
+        if r["t"] + 1e-9 >= args.t_from:
+            print(json.dumps(r) if args.json else _line(r), flush=True)
+    check = compare(produced, recorded)
+    check["mode"] = start.get("mode", "lockstep")
+    if args.json:
+        print(json.dumps({"check": check}))
+    elif check["first_divergence_tick"] is None:
+        print(f"reproduced {check['exact']}/{check['commands']} recorded commands exactly")
+    else:
+        hint = ("a realtime run's message timing is not in the log"
+                if check["mode"] == "realtime" else
+                "the code or the scenario differs from the run's")
+        print(f"diverged at tick {check['first_divergence_tick']}: recorded "
+              f"{check['recorded']}, traced {check['traced']} ({check['exact']}/"
+              f"{check['commands']} exact; {hint})")
+    return 0
