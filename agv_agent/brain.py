@@ -206,8 +206,10 @@ class AgentBrain:
         every = self.planner.p.replan_every
         if self.last_plan is None or every == 1:
             return True
-        return self.plan_age + 1 >= every + (1 if new_frame and self.plan_age + 1 == every
-                                             else 0)
+        age = self.plan_age + 1          # the last plan's age at this cycle
+        if age < every:
+            return False
+        return not (new_frame and age == every)   # beside a frame: one cycle later instead
 
     def _held_plan(self, ctx: PlanContext) -> Plan:
         """Between plans: the last plan's trajectory from where this cycle starts on it, its
