@@ -47,6 +47,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--pixel-stride", type=int, default=None, metavar="N",
                         help="[mapping] pixel_stride of every AGV (default: the scenario's, 1)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--agent-nice", type=int, default=None, metavar="N",
+                        help="the agents' nice level (default: the launcher's, 5)")
     from agv_tools.cli import add_set_argument
 
     add_set_argument(parser)
@@ -73,6 +75,8 @@ def run(args) -> dict:
                               realtime=args.realtime, map=args.map_kind, record=args.record,
                               progress=False, quiet=True, start_timeout_s=300.0,
                               phases=args.phases if args.realtime else None)
+            if args.agent_nice is not None:
+                opts.agent_nice = args.agent_nice
             with StealMeter() as steal, JitterMeter() as jitter:
                 code, s = run_fleet(sc, opts, threading.Event())
         if code != 0 or s is None:
@@ -124,4 +128,6 @@ def run(args) -> dict:
             "sim_s": s["sim_time_s"], "rtf": s["timing"]["rtf"],
             "collisions": len(s["collisions"]),
         })
-    return {"map": args.map_kind or "camera", "settings": list(args.set), "rows": rows}
+    return {"map": args.map_kind or "camera", "settings": list(args.set),
+            "agent_nice": args.agent_nice if args.agent_nice is not None
+            else RunOptions.agent_nice, "rows": rows}
