@@ -108,3 +108,26 @@ def test_realtime_run_senses_each_agent_at_its_own_phase_and_succeeds(tmp_path):
             phase.setdefault(agent, set()).add(offset)
     # two agents, five substeps: phases 0 and 2 (index * substeps // agents), fixed
     assert phase == {"agv1": {0}, "agv2": {2}}
+
+
+def test_bench_fleet_keeps_its_runs_and_a_held_plan_run_traces_exactly(tmp_path):
+    """`bench fleet --set planner.replan_every=2 --out DIR --record`: the row, the settings
+    it ran with, the kept run folder; and `trace` reproduces an AGV that plans every other
+    cycle (the MPC tracking the held plan in between) command for command."""
+    p = run("bench", "fleet", "--agents", "3", "--seconds", "4", "--record", "--out",
+            str(tmp_path), "--set", "planner.replan_every=2")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert out["settings"] == ["planner.replan_every=2"]
+    (row,) = out["rows"]
+    assert row["agents"] == 3 and row["collisions"] == 0 and row["missed_fraction"] == 0.0
+    run_dir = tmp_path / "agents3" / "run"
+    s = json.loads((run_dir / "summary.json").read_text())
+    planned = [m for k, m in McapLog(run_dir / "fleet.mcap").decoded()
+               if k.msg_type == "state" and m["id"] == "agv1" and not m.get("hello")]
+    with_plan = sum("plan_ms" in m for m in planned)
+    assert 0.4 * len(planned) <= with_plan <= 0.6 * len(planned)   # every other cycle
+    t = run("trace", str(run_dir), "--agent", "agv2", "--json")
+    check = json.loads(t.stdout.splitlines()[-1])["check"]
+    assert check["first_divergence_tick"] is None
+    assert check["exact"] == check["commands"] >= 0.9 * s["sim_time_s"] * 10

@@ -25,6 +25,7 @@ msgs_in_per_agent_s, latency_ms_p99, ...}, ...]}:
 """
 from __future__ import annotations
 
+import contextlib
 import tempfile
 import threading
 from pathlib import Path
@@ -42,6 +43,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--map", dest="map_kind", choices=("camera", "prior"), default=None,
                         help="default: camera (the scenario default)")
     parser.add_argument("--record", action="store_true", help="also record fleet.mcap")
+    parser.add_argument("--out", metavar="DIR", default=None,
+                        help="keep each fleet's run folder as DIR/agentsN (summary.json, logs, "
+                             "fleet.mcap with --record; `agv-fleet trace` reads it)")
     parser.add_argument("--phases", choices=("staggered", "aligned"), default="staggered",
                         help="realtime control phases (default staggered)")
     parser.add_argument("--pixel-stride", type=int, default=None, metavar="N",
@@ -63,8 +67,14 @@ def run(args) -> dict:
     apply_settings({}, args.set)     # a bad --set fails before any fleet starts
     rows = []
     for n in [int(x) for x in str(args.agents).split(",") if x]:
-        with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / "scenario.toml"
+        with contextlib.ExitStack() as stack:
+            if args.out:     # keep each fleet's run folder (summary, logs, log if --record)
+                tmp = Path(args.out) / f"agents{n}"
+                tmp.mkdir(parents=True, exist_ok=True)
+            else:
+                tmp = stack.enter_context(tempfile.TemporaryDirectory())
+            (Path(tmp) / "run").mkdir(exist_ok=True)
+            path = Path(tmp) / "run" / "scenario.toml"     # where `agv-fleet trace` looks
             data = warehouse(n, args.seed, duration_s=args.seconds)
             if args.pixel_stride:
                 data["mapping"] = {"pixel_stride": args.pixel_stride}
