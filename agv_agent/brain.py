@@ -103,6 +103,8 @@ class AgentBrain:
         self.counters = Counters()
         self.last_plan: Plan | None = None   # the planner's last plan (not a held one)
         self.plan_age = 0                # control cycles since the last plan was made
+        self.last_tick: int | None = None    # of the last sense stepped
+        self.step_ticks = 1                   # ticks since the previous sense stepped
 
     # ------------------------------------------------------------------
     def step(self, sense: dict, neighbours: list[NeighbourState],
@@ -111,7 +113,14 @@ class AgentBrain:
         cpu0 = time.thread_time()
         c = self.counters
         c.cycles += 1
-        self.odometry.update(*sense["enc"])
+        # the encoder counts cover every tick since the last sense this brain saw: a realtime
+        # agent that fell behind skips senses, and the velocity over one period would then be
+        # 2-3x the real one (its dynamic window, its "braking" command and the V_d it tells
+        # its neighbours all centred on a speed it does not have: overloaded 16-AGV fleets
+        # accelerated into racks and each other while no sample was admissible)
+        self.step_ticks = 1 if self.last_tick is None else max(1, sense["tick"] - self.last_tick)
+        self.last_tick = sense["tick"]
+        self.odometry.update(*sense["enc"], dt=self.step_ticks * self.dt)
         if "fix" in sense:
             self.odometry.fuse(np.array(sense["fix"]), self.fix_weight)
         pose = np.asarray(self.odometry.pose, dtype=float)
@@ -151,7 +160,7 @@ class AgentBrain:
             if plan.n_admissible == 0:
                 c.no_admissible += 1
         else:
-            self.plan_age += 1
+            self.plan_age += self.step_ticks
             plan = self._held_plan(ctx)
             plan_ms = 0.0
         if sense.get("halted"):
@@ -206,7 +215,7 @@ class AgentBrain:
         every = self.planner.p.replan_every
         if self.last_plan is None or every == 1:
             return True
-        age = self.plan_age + 1          # the last plan's age at this cycle
+        age = self.plan_age + self.step_ticks     # the last plan's age at this cycle [ticks]
         if age < every:
             return False
         return not (new_frame and age == every)   # beside a frame: one cycle later instead

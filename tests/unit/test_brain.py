@@ -80,3 +80,18 @@ def test_replan_every_out_of_range_names_the_file_and_key(tmp_path):
     from world_sim.scenario import ScenarioError
     with pytest.raises(ScenarioError, match=r"pillar\.toml: planner: .*replan_every"):
         _brain(tmp_path, "\n[planner]\nreplan_every = 0\n", "mpc")
+
+
+def test_a_skipped_sense_does_not_double_the_measured_speed(tmp_path):
+    """Realtime, an agent that fell behind acts on the newest sense and skips the others: the
+    encoder counts then cover two periods. Taken as one, the speed doubled, and the dynamic
+    window, the braking command and the V_d sent to the neighbours were centred on a speed the
+    AGV did not have (overloaded 16-AGV fleets drove into racks while braking)."""
+    brain = _brain(tmp_path, "", "mpc")
+    n = round(0.05 / brain.robot.metres_per_tick())          # 0.05 m a tick: 0.5 m/s
+    speeds = []
+    for tick in (0, 1, 2, 4, 5, 8):
+        out = brain.step({"tick": tick, "t": tick * brain.dt, "enc": [n * tick, n * tick]}, [])
+        speeds.append(out.state["v"])
+    true_v = n * brain.robot.metres_per_tick() / brain.dt
+    assert speeds[1:] == pytest.approx([true_v] * 5, rel=1e-9)
