@@ -151,6 +151,7 @@ def trace(cfg: dict, senses: list[dict], states: dict[str, list[dict]], t_from: 
                 "admissible": [plan.n_admissible, plan.n_samples],
                 "cut": {k: n for k, n in plan.rejected.items() if n},
                 "rules": rules_state(brain, t),
+                "aim": _aim(brain, out.state["mode"]),
                 "neighbours": [{"id": nb.id, "priority": nb.priority, "mode": nb.mode,
                                 "age_s": round(nb.age_s, 1), "ignored": nb.age_s > forget_s,
                                 "distance_m": round(math.hypot(nb.pose[0] - pose[0],
@@ -158,6 +159,15 @@ def trace(cfg: dict, senses: list[dict], states: dict[str, list[dict]], t_from: 
                                for nb in neighbours],
             }
     yield {"check": produced}
+
+
+def _aim(brain: AgentBrain, mode: str):
+    """Where the heading term pointed in the last plan: the navigation carrot, else the goal
+    (a temporary one while making way or retreating)."""
+    aim = getattr(brain.planner, "last_aim", None)
+    if mode in ("arrived", "stopped"):
+        return None
+    return None if aim is None else [round(float(aim[0]), 2), round(float(aim[1]), 2)]
 
 
 def compare(produced: dict, recorded: dict) -> dict:
@@ -177,6 +187,8 @@ def _line(r: dict) -> str:
     adm = f"{r['admissible'][0]}/{r['admissible'][1]}" if r["planned"] else "held"
     head = (f"t={r['t']:7.1f}  ({x:6.2f}, {y:6.2f}, {th:5.2f})  {r['mode']:<10} "
             f"v {r['v']:5.2f} w {r['w']:5.2f}  admissible {adm:<8} cut: {cut}")
+    if r.get("aim"):
+        head += f"  aim ({r['aim'][0]:.2f}, {r['aim'][1]:.2f})"
     lines = [head]
     if r["rules"]:
         lines.append("           rules: " + json.dumps(r["rules"]))

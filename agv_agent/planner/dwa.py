@@ -102,6 +102,7 @@ class DwaPlanner:
         # ctx -> (K, 3) discs the navigation path keeps out of; the classic DWA knows no
         # other AGVs, the improved planner sets it (stopped_discs)
         self.nav_blocked = None
+        self.last_aim = None            # the carrot of the last drive (None: the goal)
         self.nav = NavigationFunction.from_params(params, robot.radius) \
             if params.heading_aim == "path" else None
 
@@ -135,6 +136,7 @@ class DwaPlanner:
             blocked = None if self.nav_blocked is None else self.nav_blocked(ctx)
             self.nav.update(ctx.field, goal, ctx.t, blocked, ctx.pose)
             aim = self.nav.carrot(ctx.pose)
+        self.last_aim = aim             # for `agv-fleet trace`: where heading pointed
         if relaxed:
             cap = min(cap, self.p.recovery_speed)
         plan, found = self.core.evaluate(ctx, cap, relaxed, aim)
