@@ -199,11 +199,31 @@ class PriorityRules:
         return self.crossing(ctx)
 
     # ------------------------------------------------------------------ (c) make way
+    def lane_heading(self, nb) -> float:
+        """Where nb's lane runs: along its heading, or straight to its goal when that is
+        within make_way_range (it turns in place to face it first). From the heading alone,
+        an AGV backing off its goal column read a higher one's lane as pointing away from
+        the goal it was about to turn to, waited in its way, and the two stood 60 s
+        (warehouse-8 seed 5 with the big-fleet profile)."""
+        gx, gy = nb.goal
+        dx, dy = gx - nb.pose[0], gy - nb.pose[1]
+        if 1e-3 < math.hypot(dx, dy) < self.p.make_way_range:
+            return math.atan2(dy, dx)
+        return nb.pose[2]
+
     def lane_coords(self, p, nb):
-        """(along, lateral) of point p in nb's lane frame (origin nb, x along its heading)."""
-        c, s = math.cos(nb.pose[2]), math.sin(nb.pose[2])
+        """(along, lateral) of point p in nb's lane frame (origin nb, x along its lane)."""
+        th = self.lane_heading(nb)
+        c, s = math.cos(th), math.sin(th)
         rx, ry = p[0] - nb.pose[0], p[1] - nb.pose[1]
         return rx * c + ry * s, c * ry - s * rx
+
+    def lane_length(self, nb) -> float:
+        """How far ahead of nb its lane reaches: make_way_range, or to just past its goal."""
+        d = math.hypot(nb.goal[0] - nb.pose[0], nb.goal[1] - nb.pose[1])
+        if d < self.p.make_way_range:
+            return d + self.robot.radius + nb.radius
+        return self.p.make_way_range
 
     def lane_half(self, nb) -> float:
         return self.robot.radius + nb.radius + self.p.make_way_gap
@@ -211,13 +231,14 @@ class PriorityRules:
     def in_lane(self, ctx, nb) -> bool:
         """We stand in the stretch of lane just ahead of nb (within make_way_range)."""
         along, lat = self.lane_coords(ctx.pose, nb)
-        return 0.0 < along < self.p.make_way_range and abs(lat) < self.lane_half(nb)
+        return 0.0 < along < self.lane_length(nb) and abs(lat) < self.lane_half(nb)
 
     def aside_target(self, ctx, nb):
         """The nearest free spot out of nb's lane: beside it on our side first, then the other
         side, a little ahead or behind our place along the lane."""
         along, lat = self.lane_coords(ctx.pose, nb)
-        c, s = math.cos(nb.pose[2]), math.sin(nb.pose[2])
+        th = self.lane_heading(nb)
+        c, s = math.cos(th), math.sin(th)
         u, n = np.array([c, s]), np.array([-s, c])
         q = np.array(nb.pose[:2], dtype=float)
         p = np.asarray(ctx.pose[:2], dtype=float)

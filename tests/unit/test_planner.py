@@ -250,7 +250,8 @@ def test_lower_agv_steps_out_of_a_blocked_higher_agvs_lane_and_waits_until_it_pa
     # at the spot it waits, also once it is out of the lane, until the higher one is past it
     ctx.pose = np.array([dec.goal[0], dec.goal[1], math.pi / 2])
     assert rules.decide(ctx).mode == T.YIELDING
-    ctx.neighbours = [neighbour((dec.goal[0] + 0.8, 0.0, 0.0), v=0.5, prio=2, nid="high")]
+    ctx.neighbours = [neighbour((dec.goal[0] + 0.8, 0.0, 0.0), v=0.5, prio=2, nid="high",
+                                goal=(5.0, 0.0))]
     ctx.t = 3.0
     assert rules.decide(ctx).mode == T.DRIVING
     # the higher AGV never makes way for the lower one; a moving higher AGV is no trigger
@@ -540,3 +541,24 @@ def test_a_state_older_than_stale_forget_is_no_ghost():
         ctx_at(**me, neighbours=[neighbour(**ahead, age=p.stale_forget_s + 5.0)]))
     cut = [sum(pl.rejected.get(k, 0) for k in ("collision", "agv_reach")) for pl in (fresh, ghost)]
     assert cut[0] > 0 and cut[1] == 0 and ghost.v > fresh.v
+
+
+def test_the_lane_of_a_higher_agv_near_its_goal_runs_to_that_goal():
+    """warehouse-8 seed 5 (big-fleet profile): the higher AGV, 0.77 m from its goal, faced
+    away from it; the lower one waited between it and the goal, outside the lane its heading
+    drew, and neither moved for 60 s. Near its goal the lane runs to the goal."""
+    goal = (0.25, 0.75)                                      # 0.79 m, facing away (east-south)
+    high = neighbour((0.0, 0.0, -0.35), v=0.0, prio=2, nid="high", goal=goal)
+    low_pose = (0.15, 0.45, math.pi)                         # on the way to that goal
+    rules = PriorityRules(PlannerParams(), ROBOT)
+    dec = rules.decide(ctx_at(low_pose, goal=(-5.0, 5.0), agent_id="low", priority=1,
+                              neighbours=[high]))
+    assert dec.mode == T.RETREATING and dec.goal is not None
+    # the spot it drives to is clear of the segment from the higher AGV to its goal
+    from agv_agent.planner.priority import point_segment_distance
+    clear = point_segment_distance(np.asarray(dec.goal), (0.0, 0.0), goal)
+    assert clear >= 2 * ROBOT.radius + PlannerParams().make_way_gap
+    # beyond the goal (the lower AGV parked at its own, next in the column) nothing to do
+    past = ctx_at((0.5, 1.6, 0.0), goal=(0.5, 1.6), agent_id="low", priority=1,
+                  neighbours=[high])
+    assert PriorityRules(PlannerParams(), ROBOT).decide(past).mode == T.DRIVING
