@@ -23,10 +23,11 @@ Deviations from the paper, and why:
   control history inside V_d (tests check it), is tighter than the triangle, and the per-time
   check lets an AGV pass behind another. Information of age a is used at tau + a; beyond
   `stale_after_s` the region becomes a disc at max(v_hi, v_max): stale neighbours are treated
-  more conservatively. Past `stale_forget_s` (3 s) it gives no hard region any more (it stays
-  in hide): the disc, by then >= v_max * 3 s across, says nothing about where the neighbour is,
-  and kept at its last position it would be a phantom wall (an AGV that left radio range
-  stays there for ever); the camera map shows a real one. Before that, depth inside a region
+  more conservatively. Past `stale_forget_s` (3 s) the state counts for nothing (no region,
+  disc, hide point, priority conflict or camera mask; `heard_recently`): the disc, by then
+  >= v_max * 3 s across, says nothing about where the neighbour is, and kept at its last
+  position it would be a phantom wall (an AGV that left radio range stays there for ever);
+  the camera map shows a real one. Before that, depth inside a region
   is signed, so when the region holds every sample (a blackout) the least-bad samples are those
   that back away from the neighbour's last position.
 - dist(v, w) for eq 11 is the trajectory's smallest clearance (the same value as the dist score
@@ -56,7 +57,8 @@ Deviations from the paper, and why:
   (c) make way: a lower-priority AGV standing in the lane just ahead of a slow (blocked)
   higher-priority one (within `make_way_range`, lane half-width r1 + r2 + `make_way_gap`) drives
   to the nearest free spot beside that lane and waits there until the higher one has passed it
-  (or `make_way_timeout_s`). The paper's rules are pairwise and stop the lower AGV where it is;
+  (or `make_way_timeout_s`). Within `make_way_range` of its goal the higher AGV's lane runs to
+  that goal, not along its heading (it turns in place to face the goal first). The paper's rules are pairwise and stop the lower AGV where it is;
   in a cluster of three or more at the centre the stopped ones sealed each other in (each higher
   AGV boxed in by lower ones waiting in its way). The order is total, so the highest AGV of a
   cluster never makes way and the others clear its lane: no cycle.
