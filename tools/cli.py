@@ -43,7 +43,7 @@ def _materialise(arg: str, agents: int | None, seed: int | None, out: Path,
     same scenario."""
     import tomli_w
 
-    from world_sim.scenario import ScenarioError, apply_settings, parse_scenario, scenario_data
+    from world_sim.scenario import ScenarioError, checked_settings, scenario_data
 
     if arg not in GENERATED and agents is not None:
         print(f"error: --agents applies to generated scenarios ({', '.join(GENERATED)}), "
@@ -62,9 +62,7 @@ def _materialise(arg: str, agents: int | None, seed: int | None, out: Path,
             data = warehouse(n, seed or 0)
         else:
             data, _ = scenario_data(arg)
-        if settings:   # checked before the run's folder exists, and named as the user wrote it
-            data = apply_settings(data, settings)
-            parse_scenario(data, f"{arg} with --set {' --set '.join(settings)}")
+        data = checked_settings(data, settings, arg)   # before the run's folder exists
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None

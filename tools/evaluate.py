@@ -76,7 +76,7 @@ def with_settings(jobs: list[Job], settings, out: Path) -> list[Job]:
     """`--set`: every scenario of the suite, changed, as a TOML file in DIR/scenarios_set."""
     if not settings:
         return jobs
-    from world_sim.scenario import apply_settings, load_scenario, scenario_data
+    from world_sim.scenario import checked_settings, scenario_data
 
     folder = out / "scenarios_set"
     folder.mkdir(parents=True, exist_ok=True)
@@ -84,8 +84,7 @@ def with_settings(jobs: list[Job], settings, out: Path) -> list[Job]:
     for sc in dict.fromkeys(j.scenario for j in jobs):
         data, _ = scenario_data(sc)
         path = folder / f"{Path(sc).stem}.toml"
-        path.write_text(tomli_w.dumps(apply_settings(data, settings)))
-        load_scenario(str(path))          # a bad value fails here, before any run starts
+        path.write_text(tomli_w.dumps(checked_settings(data, settings, Path(sc).stem)))
         paths[sc] = str(path)
     return [dataclasses.replace(j, scenario=paths[j.scenario]) for j in jobs]
 

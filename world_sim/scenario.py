@@ -410,6 +410,16 @@ def apply_settings(data: dict, settings) -> dict:
     return out
 
 
+def checked_settings(data: dict, settings, source: str) -> dict:
+    """`apply_settings`, then the whole scenario checked: a bad value fails here, before any
+    file is written or process started, named as `SOURCE with --set ...: TABLE: ...`."""
+    if not settings:
+        return data
+    changed = apply_settings(data, settings)
+    parse_scenario(changed, f"{source} with --set {' --set '.join(settings)}")
+    return changed
+
+
 def scenario_data(name_or_path: str) -> tuple[dict, Path]:
     """The raw TOML tables of a built-in name or a file, and the file they came from."""
     path = Path(name_or_path)

@@ -61,27 +61,25 @@ def add_arguments(parser) -> None:
 def run(args) -> dict:
     from agv_tools.launcher import RunOptions, run_fleet
 
-    from world_sim.scenario import apply_settings, load_scenario
+    from world_sim.scenario import checked_settings, load_scenario
     from world_sim.warehouse import warehouse
 
-    apply_settings({}, args.set)     # a bad --set fails before any fleet starts
     rows = []
     for n in [int(x) for x in str(args.agents).split(",") if x]:
         with contextlib.ExitStack() as stack:
             if args.out:     # keep each fleet's run folder (summary, logs, log if --record)
-                tmp = Path(args.out) / f"agents{n}"
-                tmp.mkdir(parents=True, exist_ok=True)
+                base = Path(args.out) / f"agents{n}"
             else:
-                tmp = stack.enter_context(tempfile.TemporaryDirectory())
-            (Path(tmp) / "run").mkdir(exist_ok=True)
-            path = Path(tmp) / "run" / "scenario.toml"     # where `agv-fleet trace` looks
+                base = Path(stack.enter_context(tempfile.TemporaryDirectory()))
+            (base / "run").mkdir(parents=True, exist_ok=True)
+            path = base / "run" / "scenario.toml"     # where `agv-fleet trace` looks
             data = warehouse(n, args.seed, duration_s=args.seconds)
             if args.pixel_stride:
                 data["mapping"] = {"pixel_stride": args.pixel_stride}
-            data = apply_settings(data, args.set)
+            data = checked_settings(data, args.set, f"warehouse --agents {n}")
             path.write_text(tomli_w.dumps(data))
             sc = load_scenario(str(path)).with_overrides(mapping=args.map_kind)
-            opts = RunOptions(scenario_arg=str(path), out=Path(tmp) / "run",
+            opts = RunOptions(scenario_arg=str(path), out=base / "run",
                               realtime=args.realtime, map=args.map_kind, record=args.record,
                               progress=False, quiet=True, start_timeout_s=300.0,
                               phases=args.phases if args.realtime else None)
