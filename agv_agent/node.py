@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import gc
 import math
+import os
 import queue
 import resource
 import sys
@@ -79,6 +80,7 @@ class AgentNode:
         self.cpu_ms: deque = deque(maxlen=20_000)
         self.missed_cycles = 0
         self.config_retries = 0      # config queries answered by an error, not by the world
+        self.switches_at_start = 0
 
     def _count(self) -> None:
         with self._count_lock:
@@ -272,6 +274,7 @@ class AgentNode:
             if last_tick < 0:       # count traffic from the first tick on, not the start-up
                 with self._count_lock:
                     self.msgs_in = 0
+                self.switches_at_start = context_switches()
             last_sense_wall = time.monotonic()
             braked = False
             if sense["tick"] <= last_tick:       # the world resent a tick: answer it again
@@ -372,7 +375,26 @@ class AgentNode:
             "latency_ms_p99": pct(lat, 99),
             "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
             "state_subscriptions": len(self.state_subs),
+            # the process's thread switches since tick 0 and its OS threads (issue 8: each
+            # pooled or per-subscriber thread wake is a switch on a shared 2-core box)
+            "context_switches": context_switches() - self.switches_at_start,
+            "os_threads": os_threads(),
         }
+
+
+def context_switches() -> int:
+    """Voluntary + involuntary context switches of this process's threads so far."""
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return int(ru.ru_nvcsw + ru.ru_nivcsw)
+
+
+def os_threads() -> int:
+    """Threads of this process (Zenoh's, the numeric libraries' pools and Python's), where
+    the OS says (Linux /proc); 0 where it does not."""
+    try:
+        return len(os.listdir("/proc/self/task"))
+    except OSError:
+        return 0
 
 
 def run_agent(opts: AgentOptions, conf: zenoh.Config, stop: threading.Event) -> int:

@@ -121,6 +121,8 @@ def test_bench_fleet_keeps_its_runs_and_a_held_plan_run_traces_exactly(tmp_path)
     assert out["settings"] == ["planner.replan_every=2"]
     (row,) = out["rows"]
     assert row["agents"] == 3 and row["collisions"] == 0 and row["missed_fraction"] == 0.0
+    # an agent process: Zenoh's runtime threads at least, and it switched threads while running
+    assert row["os_threads_per_agent"] >= 4 and row["context_switches_per_agent_s"] > 0
     run_dir = tmp_path / "agents3" / "run"
     s = json.loads((run_dir / "summary.json").read_text())
     planned = [m for k, m in McapLog(run_dir / "fleet.mcap").decoded()

@@ -15,6 +15,8 @@ msgs_in_per_agent_s, latency_ms_p99, ...}, ...]}:
 - cpu_ms_per_cycle: where an agent's CPU goes, mean per cycle (median agent): the process,
   and the control thread's AgentBrain.step with its map / plan / track stages (the rest of
   the process is message handling in Zenoh's threads and the runtime loop);
+- context_switches_per_agent_s, os_threads_per_agent: an agent process's thread switches per
+  sim second (every thread, from getrusage) and its OS threads, means over the agents;
 - world_cpu_ms_per_tick: the world process's CPU time per control period;
 - steal_ms, steal_stalls: CPU time stolen from this (virtual) machine by its host during the
   run, and the 100 ms windows with >= 50 ms stolen: every process stalls in those, whatever
@@ -125,6 +127,11 @@ def run(args) -> dict:
                                ("map", "map_cpu_ms_mean"), ("plan", "plan_cpu_ms_mean"),
                                ("track", "track_cpu_ms_mean"))},
             "state_subscriptions_mean": round(float(np.mean(col("state_subscriptions"))), 2),
+            # thread switches of an agent process per sim second and its OS threads (means)
+            "context_switches_per_agent_s": round(float(np.mean(col("context_switches")))
+                                                  / sim, 1) if col("context_switches") else None,
+            "os_threads_per_agent": round(float(np.mean(col("os_threads"))), 1)
+            if col("os_threads") else None,
             "world_cpu_ms_per_tick": s["timing"].get("world_cpu_ms_per_tick"),
             # CPU time the hypervisor took from this VM during the run, and the 100 ms windows
             # in which it took >= 50 ms (the whole fleet stalls then; each costs ~N misses)
