@@ -36,6 +36,7 @@ from agv_agent import latency, protocol
 from agv_agent.brain import AgentBrain, percentile
 from agv_agent.link import LinkLayer
 from agv_agent.protocol import DropCounter, Keys
+from agv_agent.transport import direct
 
 
 @dataclass
@@ -168,12 +169,13 @@ class AgentNode:
         pub_plan = session.declare_publisher(k.plan(me))
         pub_stats = session.declare_publisher(k.stats(me))
         self.session = session
-        subs = [session.declare_subscriber(k.sense(me), self._on_sense),
-                session.declare_subscriber(k.events, self._on_event),
-                session.liveliness().declare_subscriber(k.all_alive, self._on_alive)]
+        subs = [session.declare_subscriber(k.sense(me), direct(self._on_sense)),
+                session.declare_subscriber(k.events, direct(self._on_event)),
+                session.liveliness().declare_subscriber(k.all_alive, direct(self._on_alive))]
         peers = self._initial_peers(config)
         if world.get("radio") == "real":
-            self.state_subs["*"] = session.declare_subscriber(k.all_states, self._on_state)
+            self.state_subs["*"] = session.declare_subscriber(k.all_states,
+                                                             direct(self._on_state))
         else:
             self._subscribe_states(peers, 0.0)
         self._hello(pub_state, peers, config)
@@ -218,8 +220,8 @@ class AgentNode:
         for tx in near:
             self.near_seen[tx] = t
             if tx not in self.state_subs:
-                self.state_subs[tx] = self.session.declare_subscriber(self.keys.state(tx),
-                                                                      self._on_state)
+                self.state_subs[tx] = self.session.declare_subscriber(
+                    self.keys.state(tx), direct(self._on_state))
         for tx in list(self.state_subs):
             if t - self.near_seen.get(tx, t) > self.opts.unsubscribe_after_s:
                 self.state_subs.pop(tx).undeclare()

@@ -11,6 +11,17 @@ import json
 import zenoh
 
 
+def direct(callback):
+    """A subscriber handler that runs `callback` in the Zenoh thread that received the sample.
+
+    zenoh-python's default for a Python callable hands every sample to a Python thread of its
+    own per subscriber (one wake-up and one thread switch per message, and a thread per
+    neighbour subscription): on a 2-core box with 16 agents those threads switched ~900 times a
+    second per agent. Only for short callbacks that never block: the Zenoh thread waits for
+    them (and for the GIL)."""
+    return zenoh.handlers.Callback(callback, indirect=False)
+
+
 def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("zenoh")
     g.add_argument("--ns", default="agv", help="key prefix of this fleet (default: agv)")

@@ -147,11 +147,13 @@ def cmd_run(args) -> int:
 def cmd_world(args) -> int:
     from agv_tools.launcher import install_stop_handlers
 
+    from agv_agent.compute_threads import one_compute_thread
     from agv_agent.heap import keep_freed_memory
     from agv_agent.transport import config_from_args
     from world_sim.node import WorldOptions, run_world
 
     keep_freed_memory()     # no page faults on every tick's temporaries (agv_agent/heap.py)
+    one_compute_thread()    # no worker-thread wake-ups per call (agv_agent/compute_threads.py)
     sc = _scenario_or_exit(args.scenario, **_overrides(args))
     stop = threading.Event()
     install_stop_handlers(stop)
@@ -165,6 +167,7 @@ def cmd_world(args) -> int:
 def cmd_agent(args) -> int:
     from agv_tools.launcher import install_stop_handlers
 
+    from agv_agent.compute_threads import one_compute_thread
     from agv_agent.heap import keep_freed_memory
     from agv_agent.node import AgentOptions, run_agent
     from agv_agent.protocol import valid_agent_id
@@ -174,6 +177,7 @@ def cmd_agent(args) -> int:
         print(f"error: --id {args.id!r}: letters, digits, '-' and '_' only", file=sys.stderr)
         return 2
     keep_freed_memory()     # no page faults on every cycle's temporaries (agv_agent/heap.py)
+    one_compute_thread()    # no worker-thread wake-ups per call (agv_agent/compute_threads.py)
     if args.nice:
         # before any thread exists, so that zenoh's threads inherit it (Linux nice is per thread)
         os.nice(args.nice)

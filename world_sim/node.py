@@ -26,6 +26,7 @@ import zenoh
 
 from agv_agent import protocol
 from agv_agent.protocol import DropCounter, Keys
+from agv_agent.transport import direct
 from world_sim.scenario import FaultSpec, Scenario, agent_config, obstacle_table
 from world_sim.sim import Event, WorldSim, fault_detail
 
@@ -121,10 +122,10 @@ class WorldNode:
         self.pub_truth = session.declare_publisher(k.truth)
         self.pub_links = session.declare_publisher(k.links)
         self.pub_events = session.declare_publisher(k.events)
-        subs = [session.declare_subscriber(k.all_cmds, self._on_cmd),
-                session.declare_subscriber(k.faults, self._on_fault),
+        subs = [session.declare_subscriber(k.all_cmds, direct(self._on_cmd)),
+                session.declare_subscriber(k.faults, direct(self._on_fault)),
                 session.declare_queryable(f"{self.opts.ns}/sim/*/config", self._on_config),
-                session.liveliness().declare_subscriber(k.all_alive, self._on_alive,
+                session.liveliness().declare_subscriber(k.all_alive, direct(self._on_alive),
                                                         history=True)]
         token = session.liveliness().declare_token(k.alive("world"))
         try:
