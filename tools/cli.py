@@ -126,10 +126,14 @@ def cmd_scenarios(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from agv_tools.launcher import RunOptions, install_stop_handlers, print_table, run_fleet
+    from agv_tools.launcher import (RunOptions, install_stop_handlers, load_hint, print_table,
+                                    run_fleet)
 
     scenario = _materialise(args.scenario, args.agents, args.seed, Path(args.out), args.set)
     sc = _scenario_or_exit(scenario, **_overrides(args))
+    hint = load_hint(sc, os.cpu_count()) if args.realtime and not args.quiet else None
+    if hint:
+        print(hint, file=sys.stderr)
     stop = threading.Event()
     install_stop_handlers(stop)
     opts = RunOptions(scenario_arg=scenario, out=Path(args.out), ns=args.ns,

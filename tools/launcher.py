@@ -162,6 +162,27 @@ class Fleet:
         return {n: p.wait() for n, p in self.procs.items()}
 
 
+# Measured on a 2-core box (README "big-fleet profile"): with the default profile a realtime
+# fleet keeps up to about 4 camera-mapping AGVs per core and falls off a cliff by 8.
+AGENTS_PER_CORE_DEFAULT_PROFILE = 8
+BIG_FLEET_FLAGS = "--set planner.replan_every=2 --set mapping.pixel_stride=2"
+
+
+def load_hint(sc: Scenario, cores: int | None) -> str | None:
+    """A realtime run of more camera-mapping AGVs than this box keeps real time with the
+    default profile: what to expect and the flags that halve an agent's CPU (None if fine)."""
+    cores = max(1, cores or 1)
+    heavy = [a for a in sc.agents if a.kinds.get("mapping") == "camera" and (
+        getattr(a.sections.get("planner"), "replan_every", 1) == 1
+        or getattr(a.sections.get("mapping"), "pixel_stride", 1) == 1)]
+    if len(heavy) < AGENTS_PER_CORE_DEFAULT_PROFILE * cores:
+        return None
+    return (f"note: {len(heavy)} camera-mapping AGVs in realtime on {cores} core(s): with this "
+            "profile expect missed deadlines (an AGV brakes when its command is late); "
+            f"{BIG_FLEET_FLAGS} plans every other cycle and maps every second pixel, about "
+            "half the CPU (README, 'big-fleet profile')")
+
+
 def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[int, dict | None]:
     opts.out.mkdir(parents=True, exist_ok=True)
     keys = Keys(opts.ns)
