@@ -381,6 +381,7 @@ class AgentNode:
             # pooled or per-subscriber thread wake is a switch on a shared 2-core box)
             "context_switches": context_switches() - self.switches_at_start,
             "os_threads": os_threads(),
+            "cpus_allowed": cpus_allowed(),          # 1 when pinned (`run --pin-agents`)
         }
 
 
@@ -397,6 +398,14 @@ def os_threads() -> int:
         return len(os.listdir("/proc/self/task"))
     except OSError:
         return 0
+
+
+def cpus_allowed() -> int:
+    """The CPUs this process may run on (Linux affinity; os.cpu_count() elsewhere)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 0
 
 
 def run_agent(opts: AgentOptions, conf: zenoh.Config, stop: threading.Event) -> int:

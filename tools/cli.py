@@ -141,7 +141,7 @@ def cmd_run(args) -> int:
                       tracker=args.tracker, map=args.map_kind, radio=args.radio,
                       record=not args.no_record, rerun=args.rerun, quiet=args.quiet,
                       plan_scores=args.plan_scores, profile=args.profile,
-                      phases=args.phases)
+                      phases=args.phases, pin_agents=args.pin_agents)
     code, summary = run_fleet(sc, opts, stop)
     if summary is not None and not args.quiet:
         print_table(summary, Path(args.out))
@@ -185,6 +185,14 @@ def cmd_agent(args) -> int:
     if args.nice:
         # before any thread exists, so that zenoh's threads inherit it (Linux nice is per thread)
         os.nice(args.nice)
+    if args.cpu is not None:
+        # likewise before Zenoh's threads start: they inherit the affinity
+        try:
+            os.sched_setaffinity(0, {args.cpu})
+        except (AttributeError, OSError, ValueError) as exc:
+            print(f"error: --cpu {args.cpu}: {exc} (pinning needs Linux and a CPU this "
+                  "process may use; see `nproc`)", file=sys.stderr)
+            return 2
     stop = threading.Event()
     install_stop_handlers(stop)
     opts = AgentOptions(agent_id=args.id, ns=args.ns, config_timeout_s=args.config_timeout,
@@ -255,6 +263,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                    help="generated scenarios (warehouse): number of AGVs (default 8)")
     p.add_argument("--phases", choices=("staggered", "aligned"), default=None,
                    help="with --realtime: the agents' control phases (default staggered)")
+    p.add_argument("--pin-agents", action="store_true",
+                   help="agent k runs on CPU k mod the CPUs (Linux; the world floats): no "
+                        "agent migrates between cores (helps an overloaded realtime fleet)")
     p.add_argument("--profile", action="store_true",
                    help="the world and every agent write a cProfile (thread CPU time) of "
                         "their loops to OUT/profile/NAME.prof (read with `python -m pstats`)")
@@ -293,6 +304,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--nice", type=int, default=0, metavar="N",
                    help="lower this process's CPU priority by N (the launcher uses 5 so that "
                         "the world and the recorder keep real time next to N agents)")
+    p.add_argument("--cpu", type=int, default=None, metavar="K",
+                   help="run this process on CPU K only (Linux; `run --pin-agents` gives "
+                        "agent k CPU k mod the CPUs)")
     add_zenoh_arguments(p)
     p.set_defaults(func=cmd_agent)
 

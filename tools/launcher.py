@@ -58,6 +58,9 @@ class RunOptions:
     # (physics, cameras, the clock) and the recorder 1/(N+2) of the CPU, and the world would
     # fall behind real time. Nice 5 gives them ~3x an agent's weight when they need it.
     agent_nice: int = 5
+    # realtime on one box: agent k on CPU k mod the CPUs (the world and the launcher float).
+    # An overloaded 32-AGV fleet then migrates no agent between cores (README, big-fleet).
+    pin_agents: bool = False
     start_timeout_s: float = 120.0         # N Python processes importing numpy on 2 cores
     end_timeout_s: float = 20.0            # after run_end, how long children may take to exit
     wall_timeout_s: float | None = None    # give up on a run that takes longer than this
@@ -135,6 +138,10 @@ class Fleet:
             argv += ["--profile", str(self.opts.out / "profile" / f"{agent_id}.prof")]
         if self.opts.agent_nice:
             argv += ["--nice", str(self.opts.agent_nice)]
+        if self.opts.pin_agents:
+            cpus = sorted(os.sched_getaffinity(0))
+            k = [a.id for a in self.sc.agents].index(agent_id)
+            argv += ["--cpu", str(cpus[k % len(cpus)])]
         self._spawn(agent_id, argv)
 
     def kill(self, name: str) -> None:

@@ -111,11 +111,12 @@ def test_realtime_run_senses_each_agent_at_its_own_phase_and_succeeds(tmp_path):
 
 
 def test_bench_fleet_keeps_its_runs_and_a_held_plan_run_traces_exactly(tmp_path):
-    """`bench fleet --set planner.replan_every=2 --out DIR --record`: the row, the settings
-    it ran with, the kept run folder; and `trace` reproduces an AGV that plans every other
-    cycle (the MPC tracking the held plan in between) command for command."""
+    """`bench fleet --set planner.replan_every=2 --out DIR --record --pin-agents`: the row,
+    the settings it ran with, every agent pinned to one CPU, the kept run folder; and `trace`
+    reproduces an AGV that plans every other cycle (the MPC tracking the held plan in
+    between) command for command."""
     p = run("bench", "fleet", "--agents", "3", "--seconds", "4", "--record", "--out",
-            str(tmp_path), "--set", "planner.replan_every=2")
+            str(tmp_path), "--set", "planner.replan_every=2", "--pin-agents")
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout)
     assert out["settings"] == ["planner.replan_every=2"]
@@ -123,6 +124,7 @@ def test_bench_fleet_keeps_its_runs_and_a_held_plan_run_traces_exactly(tmp_path)
     assert row["agents"] == 3 and row["collisions"] == 0 and row["missed_fraction"] == 0.0
     # an agent process: Zenoh's runtime threads at least, and it switched threads while running
     assert row["os_threads_per_agent"] >= 4 and row["context_switches_per_agent_s"] > 0
+    assert out["pin_agents"] and row["cpus_per_agent"] == 1    # each agent on one CPU
     run_dir = tmp_path / "agents3" / "run"
     s = json.loads((run_dir / "summary.json").read_text())
     planned = [m for k, m in McapLog(run_dir / "fleet.mcap").decoded()

@@ -27,7 +27,7 @@ msgs_in_per_agent_s, latency_ms_p99, ...}, ...]}:
 """
 from __future__ import annotations
 
-import contextlib
+import shutil
 import tempfile
 import threading
 from pathlib import Path
@@ -55,6 +55,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--agent-nice", type=int, default=None, metavar="N",
                         help="the agents' nice level (default: the launcher's, 5)")
+    parser.add_argument("--pin-agents", action="store_true",
+                        help="agent k on CPU k mod the CPUs (Linux), as `run --pin-agents`")
     from agv_tools.cli import add_set_argument
 
     add_set_argument(parser)
@@ -68,11 +70,11 @@ def run(args) -> dict:
 
     rows = []
     for n in [int(x) for x in str(args.agents).split(",") if x]:
-        with contextlib.ExitStack() as stack:
-            if args.out:     # keep each fleet's run folder (summary, logs, log if --record)
-                base = Path(args.out) / f"agents{n}"
-            else:
-                base = Path(stack.enter_context(tempfile.TemporaryDirectory()))
+        # keep each fleet's run folder (summary, logs, log if --record) with --out; without
+        # it, a scratch folder that is removed unless the run failed: the error names its logs
+        base = Path(args.out) / f"agents{n}" if args.out \
+            else Path(tempfile.mkdtemp(prefix=f"agv-bench-fleet{n}-"))
+        try:
             (base / "run").mkdir(parents=True, exist_ok=True)
             path = base / "run" / "scenario.toml"     # where `agv-fleet trace` looks
             data = warehouse(n, args.seed, duration_s=args.seconds)
@@ -87,16 +89,26 @@ def run(args) -> dict:
                               phases=args.phases if args.realtime else None)
             if args.agent_nice is not None:
                 opts.agent_nice = args.agent_nice
+            opts.pin_agents = args.pin_agents
             with StealMeter() as steal, JitterMeter() as jitter:
                 code, s = run_fleet(sc, opts, threading.Event())
+        except BaseException:      # bad --set, Ctrl-C: no scratch folder left behind
+            if not args.out:
+                shutil.rmtree(base, ignore_errors=True)
+            raise
+        per = {} if s is None else {
+            i: a for i, a in s["timing"]["agents"].items() if a.get("cycles")}
+        error = None
         if code != 0 or s is None:
-            rows.append({"agents": n, "error": f"run failed (exit {code})"})
+            error = f"run failed (exit {code})"
+        elif s["end_reason"] == "start_timeout" or not per:
+            error = f"the fleet did not start ({s['end_reason']}; exit codes " \
+                    f"{s.get('exit_codes')})"
+        if error is not None:
+            rows.append({"agents": n, "error": error, "logs": str(base / "run" / "logs")})
             continue
-        per = {i: a for i, a in s["timing"]["agents"].items() if a.get("cycles")}
-        if s["end_reason"] == "start_timeout" or not per:
-            rows.append({"agents": n, "error": f"the fleet did not start ({s['end_reason']}; "
-                                               f"exit codes {s.get('exit_codes')})"})
-            continue
+        if not args.out:
+            shutil.rmtree(base, ignore_errors=True)
         sim = max(s["sim_time_s"], 1e-9)
         ticks = max(1.0, sim * sc.control_hz)
         if args.realtime:
@@ -132,6 +144,8 @@ def run(args) -> dict:
                                                   / sim, 1) if col("context_switches") else None,
             "os_threads_per_agent": round(float(np.mean(col("os_threads"))), 1)
             if col("os_threads") else None,
+            # the CPUs an agent may run on: 1 with --pin-agents
+            "cpus_per_agent": max(col("cpus_allowed")) if col("cpus_allowed") else None,
             "world_cpu_ms_per_tick": s["timing"].get("world_cpu_ms_per_tick"),
             # CPU time the hypervisor took from this VM during the run, and the 100 ms windows
             # in which it took >= 50 ms (the whole fleet stalls then; each costs ~N misses)
@@ -145,4 +159,4 @@ def run(args) -> dict:
         })
     return {"map": args.map_kind or "camera", "settings": list(args.set),
             "agent_nice": args.agent_nice if args.agent_nice is not None
-            else RunOptions.agent_nice, "rows": rows}
+            else RunOptions.agent_nice, "pin_agents": args.pin_agents, "rows": rows}
