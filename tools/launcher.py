@@ -187,7 +187,8 @@ def load_hint(sc: Scenario, cores: int | None) -> str | None:
     return (f"note: {len(heavy)} camera-mapping AGVs in realtime on {cores} core(s): with this "
             "profile expect missed deadlines (an AGV brakes when its command is late); "
             f"{BIG_FLEET_FLAGS} plans every other cycle and maps every second pixel, "
-            "35-45 % less CPU per agent (README, 'big-fleet profile')")
+            "35-45 % less CPU per agent, and --pin-agents keeps each agent on one core "
+            "(README, 'big-fleet profile')")
 
 
 def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[int, dict | None]:
