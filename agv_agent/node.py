@@ -48,6 +48,8 @@ class AgentOptions:
     peer_wait_s: float = 2.0            # lockstep: wait this long for a neighbour's state
     sense_timeout_s: float = 1.0        # no sense for this long: command zero (brake)
     world_timeout_s: float = 15.0       # no sense for this long: the world is gone, exit
+    start_timeout_s: float = 120.0      # joined, no first tick for this long: exit (see
+                                        #   silence_verdict; the launcher passes its own)
     stats_every_s: float = 1.0          # sim time between stats messages
     unsubscribe_after_s: float = 5.0    # drop a state subscription once not near for this long
     plan_scores: bool = False           # add samples and per-critic scores to `plan`
@@ -171,7 +173,10 @@ class AgentNode:
         self.session = session
         subs = [session.declare_subscriber(k.sense(me), direct(self._on_sense)),
                 session.declare_subscriber(k.events, direct(self._on_event)),
-                session.liveliness().declare_subscriber(k.all_alive, direct(self._on_alive))]
+                # history: the tokens already up, the world's among them, so that its
+                # disappearance before the first tick is seen too (silence_verdict)
+                session.liveliness().declare_subscriber(k.all_alive, direct(self._on_alive),
+                                                        history=True)]
         peers = self._initial_peers(config)
         if world.get("radio") == "real":
             self.state_subs["*"] = session.declare_subscriber(k.all_states,
@@ -264,9 +269,11 @@ class AgentNode:
                 if silent > self.opts.sense_timeout_s and last_tick >= 0 and not braked:
                     pub_cmd.put(protocol.encode("cmd", tick=last_tick, v=0.0, w=0.0))
                     braked = True
-                if silent > self.opts.world_timeout_s:
-                    print(f"{self.opts.agent_id}: world silent for {silent:.0f} s, exiting",
-                          file=sys.stderr)
+                with self.cond:
+                    world_gone = "world" in self.link.vanished
+                verdict = silence_verdict(silent, last_tick >= 0, world_gone, self.opts)
+                if verdict:
+                    print(f"{self.opts.agent_id}: {verdict}, exiting", file=sys.stderr)
                     return 1
                 continue
             if not self.lockstep:   # realtime: act on the newest sense, never on a backlog
@@ -383,6 +390,23 @@ class AgentNode:
             "os_threads": os_threads(),
             "cpus_allowed": cpus_allowed(),          # 1 when pinned (`run --pin-agents`)
         }
+
+
+def silence_verdict(silent_s: float, started: bool, world_gone: bool,
+                    opts: AgentOptions) -> str | None:
+    """Why to give up on a world that has sent no sense for `silent_s` (None: wait on).
+
+    Once ticks flow, or once the world's liveliness token is gone, silence means the world is
+    gone: world_timeout_s. Before the first tick silence is normal, because the world starts
+    only when every agent has joined, and on a loaded 2-core box a 16-AGV fleet's hellos took
+    longer than world_timeout_s: an agent that had joined gave up and the fleet never
+    started. There it waits start_timeout_s."""
+    if started or world_gone:
+        return f"world silent for {silent_s:.0f} s" if silent_s > opts.world_timeout_s else None
+    if silent_s > opts.start_timeout_s:
+        return (f"no first tick from the world within {opts.start_timeout_s:.0f} s of joining "
+                "(the fleet did not start; a loaded machine may need a longer --start-timeout)")
+    return None
 
 
 def context_switches() -> int:

@@ -196,7 +196,8 @@ def cmd_agent(args) -> int:
     stop = threading.Event()
     install_stop_handlers(stop)
     opts = AgentOptions(agent_id=args.id, ns=args.ns, config_timeout_s=args.config_timeout,
-                        world_timeout_s=args.world_timeout, plan_scores=args.plan_scores,
+                        world_timeout_s=args.world_timeout, start_timeout_s=args.start_timeout,
+                        plan_scores=args.plan_scores,
                         profile=args.profile)
     return run_agent(opts, config_from_args(args), stop)
 
@@ -297,6 +298,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                    help="seconds to look for the world at start (default 60)")
     p.add_argument("--world-timeout", type=float, default=15.0,
                    help="exit when the world is silent this long (default 15)")
+    p.add_argument("--start-timeout", type=float, default=120.0,
+                   help="after joining, wait this long for the world's first tick while the "
+                        "rest of the fleet joins (default 120)")
     p.add_argument("--plan-scores", action="store_true",
                    help="add every sample's per-critic scores to the plan messages")
     p.add_argument("--profile", metavar="FILE",

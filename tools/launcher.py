@@ -130,7 +130,8 @@ class Fleet:
 
     def start_agent(self, agent_id: str) -> None:
         argv = _child_argv("agent", "--id", agent_id, "--ns", self.opts.ns,
-                           "--connect", self.endpoint, "--listen", "tcp/127.0.0.1:0")
+                           "--connect", self.endpoint, "--listen", "tcp/127.0.0.1:0",
+                           "--start-timeout", str(self.opts.start_timeout_s))
         if self.opts.plan_scores:
             argv.append("--plan-scores")
         if self.opts.profile:

@@ -64,3 +64,17 @@ def test_a_timed_out_config_query_is_asked_again_and_a_refusal_is_final():
     refused = Answers([_Reply(err=(protocol.CONFIG_REFUSAL + "no agent 'agv9'").encode())])
     with pytest.raises(ConfigError, match="no agent 'agv9'"):
         AgentNode(AgentOptions("agv9"), threading.Event()).fetch_config(refused)
+
+
+def test_before_the_first_tick_a_silent_world_is_waited_for_while_the_fleet_joins():
+    from agv_agent.node import silence_verdict
+
+    opts = AgentOptions("agv1", world_timeout_s=15.0, start_timeout_s=120.0)
+    # joined, the world waits for the others (a loaded box: 16 agents' hellos took > 15 s)
+    assert silence_verdict(30.0, started=False, world_gone=False, opts=opts) is None
+    late = silence_verdict(121.0, started=False, world_gone=False, opts=opts)
+    assert late is not None and "120 s" in late and "--start-timeout" in late
+    # the world's token is gone, or ticks had begun: the world timeout applies
+    assert silence_verdict(16.0, started=False, world_gone=True, opts=opts) is not None
+    assert silence_verdict(16.0, started=True, world_gone=False, opts=opts) is not None
+    assert silence_verdict(14.0, started=True, world_gone=False, opts=opts) is None
