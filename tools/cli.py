@@ -131,7 +131,9 @@ def cmd_run(args) -> int:
 
     scenario = _materialise(args.scenario, args.agents, args.seed, Path(args.out), args.set)
     sc = _scenario_or_exit(scenario, **_overrides(args))
-    hint = load_hint(sc, os.cpu_count()) if args.realtime and not args.quiet else None
+    from agv_agent.node import cpus_allowed     # the CPUs this box lets the fleet use
+
+    hint = load_hint(sc, cpus_allowed()) if args.realtime and not args.quiet else None
     if hint:
         print(hint, file=sys.stderr)
     stop = threading.Event()
