@@ -58,6 +58,7 @@ class Counters:
     tracking_error_n: int = 0
     frames: int = 0
     bad_frames: int = 0
+    early_plans: int = 0             # replan_every > 1: plans made early for a neighbour
     # this thread's CPU time per stage and cycle [ms] (time.thread_time: what the cycle
     # costs, whatever the scheduler did meanwhile; the wall times above include waiting)
     stage_cpu_ms: dict = field(default_factory=lambda: {k: [] for k in STAGES})
@@ -152,7 +153,7 @@ class AgentBrain:
                           neighbours=neighbours, comm_range=self.comm_range,
                           sense_range=self.sense_range, want_scores=want_scores)
         t_plan = time.perf_counter()
-        if self._plan_due(new_frame):
+        if self._plan_due(new_frame, ctx):
             plan = self.planner.plan(ctx)
             self.last_plan, self.plan_age = plan, 0
             plan_ms = (time.perf_counter() - t_plan) * 1e3
@@ -207,18 +208,44 @@ class AgentBrain:
         return StepOutput(float(u[0]), float(u[1]), state, plan, predicted,
                           {"plan_ms": plan_ms, "map_ms": map_ms, "cycle_ms": cycle_ms})
 
-    def _plan_due(self, new_frame: bool) -> bool:
+    def _plan_due(self, new_frame: bool, ctx: PlanContext) -> bool:
         """Plan this cycle? Every cycle with replan_every = 1. Otherwise every replan_every-th,
         preferring cycles without a camera frame: at 5 Hz frames and 10 Hz control a cycle
         then either maps or plans, and no cycle does both (the p99 cycle is what misses
-        deadlines). The map only changes with a frame, so the plan after it loses nothing."""
+        deadlines). The map only changes with a frame, so the plan after it loses nothing.
+        Sooner when a neighbour, driving on as it last reported, would come into the held
+        plan's way (`_held_plan_clear`)."""
         every = self.planner.p.replan_every
         if self.last_plan is None or every == 1:
             return True
         age = self.plan_age + self.step_ticks     # the last plan's age at this cycle [ticks]
         if age < every:
-            return False
+            if self._held_plan_clear(ctx, age):
+                return False
+            self.counters.early_plans += 1
+            return True
         return not (new_frame and age == every)   # beside a frame: one cycle later instead
+
+    def _held_plan_clear(self, ctx: PlanContext, age: int) -> bool:
+        """Does the held plan keep clear, over the next reach_time, of every neighbour heard
+        recently, each going straight on at its reported speed? A held plan knows nothing of
+        what the neighbours did since it was made: planning every third cycle without this
+        check, warehouse-8 (lockstep) had 4 collisions in 8 runs."""
+        nbs = heard_recently(ctx.neighbours, self.forget_s)
+        if not nbs:
+            return True
+        p = self.planner.p
+        steps = max(1, int(round(p.reach_time / self.dt)))
+        traj = self.last_plan.trajectory[min(age, len(self.last_plan.trajectory) - 1):][:steps]
+        t = self.dt * np.arange(1, len(traj) + 1)
+        for nb in nbs:
+            x, y, th = nb.pose
+            gap = self.robot.radius + nb.radius + p.yield_margin
+            dx = traj[:, 0] - (x + nb.v * math.cos(th) * t)
+            dy = traj[:, 1] - (y + nb.v * math.sin(th) * t)
+            if np.any(dx * dx + dy * dy < gap * gap):
+                return False
+        return True
 
     def _held_plan(self, ctx: PlanContext) -> Plan:
         """Between plans: the last plan's trajectory from where this cycle starts on it, its
@@ -240,7 +267,7 @@ class AgentBrain:
             "no_admissible": c.no_admissible, "control_effort": c.effort,
             "tracking_error_mean": (c.tracking_error_sum / c.tracking_error_n
                                     if c.tracking_error_n else 0.0),
-            "frames": c.frames, "bad_frames": c.bad_frames,
+            "frames": c.frames, "bad_frames": c.bad_frames, "early_plans": c.early_plans,
             **{f"{k}_cpu_ms_mean": float(np.mean(v)) if v else 0.0
                for k, v in c.stage_cpu_ms.items()},
         }

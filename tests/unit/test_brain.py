@@ -1,6 +1,8 @@
 """The agent's per-cycle logic (AgentBrain): what the tracker did reaches the `stats` counters,
 and the summary builder copies them into summary.json (mpc_fallbacks, control effort,
 tracking error: issue 4, requirements 2 and 4)."""
+from types import SimpleNamespace
+
 import pytest
 from agv_tools.summary import SummaryBuilder
 
@@ -69,11 +71,37 @@ def test_plans_go_to_the_cycles_without_a_camera_frame(tmp_path):
     due = []
     for k in range(12):
         frame = k % 2 == 0                # 5 Hz frames at 10 Hz control
-        d = brain._plan_due(frame)
+        d = brain._plan_due(frame, SimpleNamespace(neighbours=[]))
         brain.plan_age = 0 if d else brain.plan_age + 1
         due.append(d)
     assert not any(d for k, d in enumerate(due) if k % 2 == 0)    # never on a frame cycle
     assert sum(due) == 6                                          # still every other cycle
+
+
+def _oncoming(brain: AgentBrain, ahead: int) -> list:
+    """A neighbour standing on the held plan `ahead` steps on, coming back along it."""
+    import math
+
+    from agv_agent.planner.types import DRIVING, NeighbourState
+
+    x, y, th = brain.last_plan.trajectory[ahead]
+    return [NeighbourState("agv9", (float(x), float(y), float(th) + math.pi), 0.5, 0.0,
+                           (0.0, 0.5, -1.0, 1.0), 0.2, 0, DRIVING, (0.0, 0.0), 0.1)]
+
+
+@pytest.mark.parametrize("neighbour, planned", [(False, 1), (True, 2)],
+                         ids=["clear", "oncoming"])
+def test_a_neighbour_coming_into_the_held_plan_makes_the_brain_plan_at_once(
+        tmp_path, neighbour, planned):
+    brain = _brain(tmp_path, "\n[planner]\nreplan_every = 3\n", "mpc")
+    made = []
+    plan = brain.planner.plan
+    brain.planner.plan = lambda ctx: made.append(ctx.t) or plan(ctx)
+    brain.step({"tick": 0, "t": 0.0, "enc": [0, 0]}, [])
+    nbs = _oncoming(brain, 8) if neighbour else []
+    brain.step({"tick": 1, "t": brain.dt, "enc": [0, 0]}, nbs)
+    assert len(made) == planned      # held (next plan due at tick 3), or planned at tick 1
+    assert brain.stats()["early_plans"] == planned - 1
 
 
 def test_replan_every_out_of_range_names_the_file_and_key(tmp_path):
