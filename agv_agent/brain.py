@@ -20,17 +20,14 @@ from agv_agent.planner.dwa import discs, heard_recently
 from agv_agent.planner.types import ARRIVED, STOPPED, NeighbourState, Plan, PlanContext
 from agv_agent.planner.window import dynamic_window
 from agv_agent.robot import RobotParams
+from agv_agent.samples import Samples
 from agv_agent.tracker import MpcParams, MpcTracker, control_effort, pad_reference
 from world_sim.geometry import Bounds, rasterize
 from world_sim.scenario import obstacles_from_tables
 
 PRIOR_RESOLUTION = 0.05          # m; the prior map's grid
 STAGES = ("map", "plan", "track", "step")   # per-stage CPU counters; "step" is the whole step
-
-
-def percentile(xs, q: float) -> float:
-    """np.percentile of a possibly empty sequence (0 when empty: no cycles yet)."""
-    return float(np.percentile(xs, q)) if len(xs) else 0.0
+RUN_SAMPLES = 100_000            # timing samples kept per series: a 2.8 h run at 10 Hz
 
 
 @dataclass
@@ -48,8 +45,8 @@ class Counters:
     """What the agent reports in its `stats` message (and the launcher puts in summary.json)."""
 
     cycles: int = 0
-    plan_ms: list = field(default_factory=list)
-    cycle_ms: list = field(default_factory=list)
+    plan_ms: Samples = field(default_factory=lambda: Samples(RUN_SAMPLES))
+    cycle_ms: Samples = field(default_factory=lambda: Samples(RUN_SAMPLES))
     mpc_solves: int = 0
     mpc_fallbacks: int = 0
     no_admissible: int = 0
@@ -61,7 +58,7 @@ class Counters:
     early_plans: int = 0             # replan_every > 1: plans made early for a neighbour
     # this thread's CPU time per stage and cycle [ms] (time.thread_time: what the cycle
     # costs, whatever the scheduler did meanwhile; the wall times above include waiting)
-    stage_cpu_ms: dict = field(default_factory=lambda: {k: [] for k in STAGES})
+    stage_cpu_ms: dict = field(default_factory=lambda: {k: Samples(RUN_SAMPLES) for k in STAGES})
 
 
 class AgentBrain:
@@ -157,7 +154,7 @@ class AgentBrain:
             plan = self.planner.plan(ctx)
             self.last_plan, self.plan_age = plan, 0
             plan_ms = (time.perf_counter() - t_plan) * 1e3
-            c.plan_ms.append(plan_ms)
+            c.plan_ms.add(plan_ms)
             if plan.n_admissible == 0:
                 c.no_admissible += 1
         else:
@@ -194,8 +191,8 @@ class AgentBrain:
         cpu_end = time.thread_time()
         for stage, ms in zip(STAGES, (cpu_plan - cpu_map, cpu_track - cpu_plan,
                                       cpu_end - cpu_track, cpu_end - cpu0)):
-            c.stage_cpu_ms[stage].append(ms * 1e3)
-        c.cycle_ms.append(cycle_ms)
+            c.stage_cpu_ms[stage].add(ms * 1e3)
+        c.cycle_ms.add(cycle_ms)
         state = {
             "id": self.id, "tick": sense["tick"], "t": sense["t"],
             "pose": [float(pose[0]), float(pose[1]), float(math.remainder(pose[2], 2 * math.pi))],
@@ -259,15 +256,15 @@ class AgentBrain:
     def stats(self) -> dict:
         """Flat counters for the `stats` message."""
         c = self.counters
-        pct = percentile
+        plan_p50, plan_p99 = c.plan_ms.percentiles(50, 99)
+        cycle_p50, cycle_p99 = c.cycle_ms.percentiles(50, 99)
         return {
-            "cycles": c.cycles, "plan_ms_p50": pct(c.plan_ms, 50), "plan_ms_p99": pct(c.plan_ms, 99),
-            "cycle_ms_p50": pct(c.cycle_ms, 50), "cycle_ms_p99": pct(c.cycle_ms, 99),
+            "cycles": c.cycles, "plan_ms_p50": plan_p50, "plan_ms_p99": plan_p99,
+            "cycle_ms_p50": cycle_p50, "cycle_ms_p99": cycle_p99,
             "mpc_solves": c.mpc_solves, "mpc_fallbacks": c.mpc_fallbacks,
             "no_admissible": c.no_admissible, "control_effort": c.effort,
             "tracking_error_mean": (c.tracking_error_sum / c.tracking_error_n
                                     if c.tracking_error_n else 0.0),
             "frames": c.frames, "bad_frames": c.bad_frames, "early_plans": c.early_plans,
-            **{f"{k}_cpu_ms_mean": float(np.mean(v)) if v else 0.0
-               for k, v in c.stage_cpu_ms.items()},
+            **{f"{k}_cpu_ms_mean": v.mean() for k, v in c.stage_cpu_ms.items()},
         }

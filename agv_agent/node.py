@@ -27,15 +27,15 @@ import resource
 import sys
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass
 
 import zenoh
 
 from agv_agent import latency, protocol
-from agv_agent.brain import AgentBrain, percentile
+from agv_agent.brain import AgentBrain
 from agv_agent.link import LinkLayer
 from agv_agent.protocol import DropCounter, Keys
+from agv_agent.samples import Samples
 from agv_agent.transport import direct
 
 
@@ -78,9 +78,9 @@ class AgentNode:
         self.near_seen: dict[str, float] = {}    # sender id -> sim time last listed as near
         self._count_lock = threading.Lock()
         self.msgs_in = 0
-        self.latency_ms: deque = deque(maxlen=20_000)
+        self.latency_ms = Samples(20_000)        # the last 20 000 deliveries' latencies
         self.latency_hist = latency.new_counts()   # every delivery, for the fleet's pooled p99
-        self.cpu_ms: deque = deque(maxlen=20_000)
+        self.cpu_ms = Samples(20_000)            # control thread only: no lock
         self.missed_cycles = 0
         self.config_retries = 0      # config queries answered by an error, not by the world
         self.switches_at_start = 0
@@ -105,7 +105,7 @@ class AgentNode:
         if "stamp_ns" in msg and not msg.get("hello"):   # transport latency, publish -> here
             ms = (time.time_ns() - msg["stamp_ns"]) / 1e6
             with self._count_lock:
-                self.latency_ms.append(ms)
+                self.latency_ms.add(ms)
                 latency.add(self.latency_hist, ms)
         if self.keys.agent_of(sample.key_expr) != msg["id"]:
             self.drops.dropped["state_id_mismatch"] += 1   # a state must come from its own key
@@ -306,7 +306,7 @@ class AgentNode:
             self.last_tick, self.last_t = last_tick, sense["t"]
             last_cmd = protocol.encode("cmd", tick=last_tick, v=out.v, w=out.w)
             pub_cmd.put(last_cmd)
-            self.cpu_ms.append((time.process_time() - cpu0) * 1e3)
+            self.cpu_ms.add((time.process_time() - cpu0) * 1e3)
             if time.monotonic() - sense["_received"] > dt:
                 self.missed_cycles += 1
             if sense["t"] >= next_stats_t:
@@ -372,16 +372,16 @@ class AgentNode:
                                 latency_hist=hist, final=final))
 
     def _runtime_counters(self) -> dict:
-        pct = percentile
-        with self._count_lock:
+        with self._count_lock:     # the copy under the lock, the percentiles outside it
             msgs_in = self.msgs_in
-            lat = list(self.latency_ms)
+            lat = self.latency_ms.copy()
+        cpu_p50, cpu_p99 = self.cpu_ms.percentiles(50, 99)
+        lat_p50, lat_p99 = lat.percentiles(50, 99)
         return {
             "msgs_in": msgs_in, "missed_cycles": self.missed_cycles,
-            "cpu_ms_p50": pct(self.cpu_ms, 50), "cpu_ms_p99": pct(self.cpu_ms, 99),
-            "cpu_ms_mean": float(sum(self.cpu_ms) / len(self.cpu_ms)) if self.cpu_ms else 0.0,
-            "latency_ms_p50": pct(lat, 50),
-            "latency_ms_p99": pct(lat, 99),
+            "cpu_ms_p50": cpu_p50, "cpu_ms_p99": cpu_p99, "cpu_ms_mean": self.cpu_ms.mean(),
+            "latency_ms_p50": lat_p50,
+            "latency_ms_p99": lat_p99,
             "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
             "state_subscriptions": len(self.state_subs),
             # the process's thread switches since tick 0 and its OS threads (issue 8: each

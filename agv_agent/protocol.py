@@ -90,6 +90,10 @@ class Keys:
         return f"{self.ns}/fleet/*/state"
 
     @property
+    def all_stats(self) -> str:
+        return f"{self.ns}/fleet/*/stats"
+
+    @property
     def all_cmds(self) -> str:
         return f"{self.ns}/sim/*/cmd"
 

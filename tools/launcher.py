@@ -247,7 +247,12 @@ def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[in
     t_start = time.monotonic()
     summary = None
     with zenoh.open(conf) as session:
-        sub = session.declare_subscriber(keys.all, on_sample)
+        # Recording or viewing takes everything. The summary alone takes only its four
+        # types: subscribed to all, the launcher made every agent encode a plan message each
+        # cycle (publishers see a match) and the world send every camera frame twice.
+        watched = [keys.all] if watch.recorder is not None or live_view is not None else \
+            [keys.events, keys.truth, keys.all_states, keys.all_stats]
+        subs = [session.declare_subscriber(k, on_sample) for k in watched]
         token = session.liveliness().declare_token(keys.alive("launcher"))
         try:
             fleet.start()
@@ -255,7 +260,8 @@ def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[in
         finally:
             exits = fleet.stop(opts.end_timeout_s if code == EXIT_OK else 0.0)
             token.undeclare()
-            sub.undeclare()
+            for sub in subs:
+                sub.undeclare()
             if watch.recorder is not None:
                 watch.recorder.close()
             if live_view is not None:
