@@ -262,6 +262,7 @@ def _numbers(values, integers: bool, spec: F, path: str) -> None:
 
 _NUMBER_TYPES = frozenset((int, float))
 _INT_ONLY = frozenset((int,))
+_STR_ONLY = frozenset((str,))
 _ROW_TYPES = frozenset((list, tuple))
 
 
@@ -301,6 +302,9 @@ def _check(spec: F, value, path: str):
         if spec.n is not None and len(value) != spec.n:
             raise ProtocolError(f"{path}: expected {spec.n} items, got {len(value)}")
         if k == "strs":
+            if set(map(type, value)) <= _STR_ONLY \
+                    and max(map(len, value), default=0) <= _ID_ITEM.max_len:
+                return list(value)
             return [_check(_ID_ITEM, x, f"{path}[{i}]") for i, x in enumerate(value)]
         if spec.cols is not None:
             if not set(map(type, value)) <= _ROW_TYPES or set(map(len, value)) - {spec.cols}:
@@ -312,6 +316,10 @@ def _check(spec: F, value, path: str):
     if k == "map":
         if not isinstance(value, dict) or len(value) > spec.max_len:
             raise ProtocolError(f"{path}: expected map")
+        if spec.values is not None and spec.values.kind in ("floats", "ints"):
+            out = _number_map(spec.values, value, path)
+            if out is not None:
+                return out
         out = {}
         for key, val in value.items():
             if not isinstance(key, str) or len(key) > _MAX_ID_LEN:
@@ -320,6 +328,32 @@ def _check(spec: F, value, path: str):
                 else _free_form(val, f"{path}.{key}")
         return out
     raise ProtocolError(f"{path}: unknown schema kind {k}")  # pragma: no cover - schema bug
+
+
+def _number_map(vs: F, value: dict, path: str) -> dict | None:
+    """A map of number lists checked in one pass over all its numbers (hot: every sense's link
+    row, the link table's rows, the truth's substeps; item by item they cost the world 16 %
+    of its CPU). None when anything is off: the item-by-item pass then names what."""
+    if not set(map(type, value)) <= _STR_ONLY or max(map(len, value), default=0) > _MAX_ID_LEN:
+        return None
+    rows = list(value.values())
+    if not set(map(type, rows)) <= _ROW_TYPES:
+        return None
+    lens = set(map(len, rows))
+    if max(lens, default=0) > vs.max_len or (vs.n is not None and lens - {vs.n}):
+        return None
+    flat = list(itertools.chain.from_iterable(rows))
+    if vs.cols is not None:
+        if not set(map(type, flat)) <= _ROW_TYPES or set(map(len, flat)) - {vs.cols}:
+            return None
+        flat = list(itertools.chain.from_iterable(flat))
+    try:
+        _numbers(flat, vs.kind == "ints", vs, path)
+    except ProtocolError:
+        return None
+    if vs.cols is not None:
+        return {key: [list(r) for r in val] for key, val in value.items()}
+    return {key: list(val) for key, val in value.items()}
 
 
 _MAX_DEPTH = 16     # nesting of a free-form field (config sections, event details)

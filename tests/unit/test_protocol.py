@@ -134,3 +134,32 @@ def test_free_form_fields_reject_absurd_nesting():
         deep = [deep]
     payload = msgpack.packb({**GOOD["events"], "detail": deep, VERSION_KEY: SCHEMA_VERSION})
     assert protocol.decode("events", payload, DropCounter()) is None
+
+
+@pytest.mark.parametrize("bad, where", [
+    ({"agv1": [0.1, 5.0], "agv2": [0.1, float("nan")]}, "sense.hear.agv2"),
+    ({"agv1": [0.1, 5.0], "agv2": [0.1]}, "sense.hear.agv2"),
+    ({"agv1": [0.1, 5.0], "agv2": [0.1, -1.0]}, "sense.hear.agv2"),
+    ({"agv1": [0.1, 5.0], "agv2": "x"}, "sense.hear.agv2"),
+    ({"agv1": [0.1, 5.0], "agv2": [True, 1.0]}, "sense.hear.agv2"),
+])
+def test_a_bad_link_row_is_named_though_rows_are_checked_in_one_pass(bad, where):
+    msg = {protocol.VERSION_KEY: protocol.SCHEMA_VERSION, "tick": 1, "t": 0.1, "enc": [0, 0], "hear": bad}
+    with pytest.raises(protocol.ProtocolError, match=where):
+        protocol.validate("sense", msg)
+
+
+def test_number_maps_and_id_lists_come_back_as_fresh_lists():
+    hear = {"agv1": (0.1, 5), "agv2": [0.0, 0.0]}
+    sub = {"agv1": [(1.0, 2.0, 0.5), [1.1, 2.0, 0.5]]}
+    sense = protocol.validate("sense", {protocol.VERSION_KEY: protocol.SCHEMA_VERSION, "tick": 1, "t": 0.1,
+                                 "enc": [0, 0], "hear": hear, "near": ("agv1", "agv2")})
+    assert sense["hear"] == {"agv1": [0.1, 5], "agv2": [0.0, 0.0]}
+    assert sense["near"] == ["agv1", "agv2"] and sense["hear"]["agv2"] is not hear["agv2"]
+    truth = protocol.validate("truth", {protocol.VERSION_KEY: protocol.SCHEMA_VERSION, "tick": 1, "t": 0.1,
+                                 "agents": {"agv1": [1, 2, 0, 0, 0]}, "sub": sub})
+    assert truth["sub"] == {"agv1": [[1.0, 2.0, 0.5], [1.1, 2.0, 0.5]]}
+    with pytest.raises(protocol.ProtocolError, match=r"truth.sub.agv1"):
+        protocol.validate("truth", {**truth, "sub": {"agv1": [[1.0, 2.0]]}})
+    with pytest.raises(protocol.ProtocolError, match=r"sense.near\[1\]"):
+        protocol.validate("sense", {**sense, "near": ["agv1", "x" * 1000]})
