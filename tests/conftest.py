@@ -10,3 +10,11 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
+
+
+def pytest_sessionstart(session):
+    # compile the numba kernels (agv_agent/jit_cache.py) once, here, before the first test
+    # starts agent processes that would otherwise each compile them at once on a fresh clone
+    from agv_agent.jit_cache import warm
+
+    warm()

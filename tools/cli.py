@@ -175,6 +175,7 @@ def cmd_agent(args) -> int:
 
     from agv_agent.compute_threads import one_compute_thread
     from agv_agent.heap import keep_freed_memory
+    from agv_agent.jit_cache import warm
     from agv_agent.node import AgentOptions, run_agent
     from agv_agent.protocol import valid_agent_id
     from agv_agent.transport import config_from_args
@@ -184,6 +185,7 @@ def cmd_agent(args) -> int:
         return 2
     keep_freed_memory()     # no page faults on every cycle's temporaries (agv_agent/heap.py)
     one_compute_thread()    # no worker-thread wake-ups per call (agv_agent/compute_threads.py)
+    warm()                  # the compiled kernels loaded before the first cycle (jit_cache.py)
     if args.nice:
         # before any thread exists, so that zenoh's threads inherit it (Linux nice is per thread)
         os.nice(args.nice)

@@ -108,6 +108,10 @@ class Fleet:
 
     def start(self) -> None:
         o = self.opts
+        # compile the numba kernels here once (a fresh checkout), not in every agent at once
+        from agv_agent.jit_cache import warm
+
+        warm()
         # issue 6: `agv-fleet inject --run DIR` reads where this fleet listens
         (o.out / "endpoint").write_text(self.endpoint + "\n")
         common = ["--ns", o.ns]

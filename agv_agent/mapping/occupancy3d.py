@@ -4,8 +4,9 @@ The paper stores the map in an octree; what the planner needs from it is OctoMap
 (eq 14 with clamping, free-space clearing along each ray, "a voxel hit in this scan is not also
 cleared in this scan"), not the tree. Here voxels live in cubic blocks of 2^b voxels per edge,
 allocated on first touch, so memory grows with the observed volume, not with the world area.
-Blocks are rows of one pooled array (grown by doubling); a dict maps block index -> row, so a
-scan is a handful of vectorised numpy operations whatever the number of voxels.
+Blocks are rows of one pooled array (grown by doubling); a dict maps block index -> row. A
+scan marks its voxels in a dense scratch box and updates only those (compiled loops in
+raycast.py).
 
 Voxel key (i, j, k) = floor(p / resolution): boundaries at multiples of the resolution, centres
 at (key + 0.5) * resolution, as in OctoMap.
@@ -17,7 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-_FREE, _HIT = 1, 2
+from agv_agent.mapping.raycast import HIT, mark_rays, touched_blocks, update_marked
+
 
 
 def logodds(p: float) -> float:
@@ -51,14 +53,10 @@ class OccupancyMap3D:
         self.l_min = np.float32(logodds(clamp_min))
         self.l_max = np.float32(logodds(clamp_max))
         self.l_occ = np.float32(logodds(occupancy_threshold))
-        self._delta = np.array([0.0, self.l_miss, self.l_hit], np.float32)  # by scratch mark
+        self._delta = np.array([0.0, self.l_miss, self.l_hit], np.float32)  # by raycast mark
         big = np.int64(1) << 40
         self.key_min = np.full(3, -big) if key_min is None else np.asarray(key_min, np.int64)
         self.key_max = np.full(3, big) if key_max is None else np.asarray(key_max, np.int64)
-        # ray traversal indices in int32 when the stored box allows (half the memory traffic
-        # of int64 in the hottest loop of the agent); an unbounded map keeps int64
-        fits = max(np.abs(self.key_min).max(), np.abs(self.key_max).max()) < 2 ** 30
-        self._kdt = np.int32 if fits else np.int64
         self.bits = int(block_bits)
         self.edge = 1 << self.bits
         self.block_voxels = self.edge ** 3
@@ -112,53 +110,24 @@ class OccupancyMap3D:
 
     # ---- update --------------------------------------------------------------------------
     def ray_keys(self, start: np.ndarray, end: np.ndarray) -> np.ndarray:
-        """Keys (n, 3) of every voxel each segment start[i] -> end[i] passes through.
+        """Keys (n, 3) of every voxel each segment start[i] -> end[i] passes through, each once.
 
-        Exact traversal like OctoMap's computeRayKeys (Amanatides-Woo), but vectorised and
-        unordered: the voxels crossed are the start voxel plus, for every voxel boundary plane
-        the segment crosses, the voxel it enters there. Order does not matter for a set update.
-        Unlike computeRayKeys the end voxel is included (callers override it with a hit).
+        Exact traversal like OctoMap's computeRayKeys (Amanatides-Woo), unordered: the start
+        voxel plus, for every voxel boundary plane the segment crosses, the voxel it enters
+        there (raycast.mark_rays). Unlike computeRayKeys the end voxel is included (callers
+        override it with a hit).
         """
-        parts = list(self._ray_parts(start, end))
-        return np.stack([np.concatenate([p[b] for p in parts]) for b in range(3)],
-                        axis=1).astype(np.int64)
-
-    def _ray_parts(self, start, end):
-        """ray_keys in up to four parts (start voxels, then the crossings of the x, y and z
-        planes), each three contiguous int64 columns: cheaper to consume than one (n, 3)."""
-        s = np.asarray(start, float).reshape(-1, 3) / self.resolution   # in voxel units
         e = np.asarray(end, float).reshape(-1, 3) / self.resolution
-        d = e - s
-        kdt = self._kdt
-        k0 = np.floor(s).astype(kdt)
-        k1 = np.floor(e).astype(kdt)
-        yield k0[:, 0], k0[:, 1], k0[:, 2]
-        for a in range(3):
-            step = k1[:, a] - k0[:, a]
-            n = np.abs(step)
-            total = int(n.sum())
-            if total == 0:
-                continue
-            sgn = np.sign(step)
-            # The j-th boundary plane ray r crosses along axis a is first[r] + sgn[r] * j.
-            # Over the flat crossing index i (j = i - offset[r]) that is A[r] + sgn[r] * i,
-            # so per-ray values are expanded once with np.repeat and no j array is built.
-            offset = np.cumsum(n, dtype=kdt) - n
-            plane = np.repeat(k0[:, a] + (step > 0) - sgn * offset, n) \
-                + np.repeat(sgn, n) * np.arange(total, dtype=kdt)
-            going_down = np.repeat(step < 0, n)
-            cols = [None, None, None]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                for b in range(3):
-                    if b == a:   # exact along the crossing axis: the voxel entered
-                        cols[b] = plane - going_down
-                        continue
-                    # the other coordinate on that plane: s_b + (plane - s_a) * d_b / d_a
-                    slope = d[:, b] / d[:, a]
-                    icpt = s[:, b] - s[:, a] * slope
-                    cols[b] = np.floor(np.repeat(icpt, n) + plane * np.repeat(slope, n)) \
-                        .astype(kdt)
-            yield cols[0], cols[1], cols[2]
+        s = np.broadcast_to(np.asarray(start, float).reshape(-1, 3) / self.resolution,
+                            e.shape).copy()
+        if not len(e):
+            return np.zeros((0, 3), np.int64)
+        ends = np.floor(np.concatenate([s, e])).astype(np.int64)
+        base = ends.min(axis=0)                  # a segment's voxels lie in its ends' key box
+        dims = ends.max(axis=0) - base + 1
+        mark = np.zeros(int(np.prod(dims)), np.uint8)
+        mark_rays(s, e, base, dims, mark)
+        return np.stack(np.unravel_index(np.flatnonzero(mark), tuple(dims)), axis=1) + base
 
     def insert_rays(self, origin, free_ends: np.ndarray, hits: np.ndarray) -> MapChange:
         """One scan (eq 14): clear origin -> free_ends[i] for every ray, then +hit at hits.
@@ -179,50 +148,23 @@ class OccupancyMap3D:
         # Dedupe both sets in a dense block-aligned scratch box (hit overrides free). A
         # segment's voxels lie in the key box of its end points, so those bound the scratch.
         ends_keys = np.concatenate([self.key_of(starts), self.key_of(stops), hit])
-        base = (ends_keys.min(axis=0) >> self.bits) << self.bits
-        nb = ((ends_keys.max(axis=0) - base) >> self.bits) + 1
+        bits = self.bits
+        base = (ends_keys.min(axis=0) >> bits) << bits
+        nb = ((ends_keys.max(axis=0) - base) >> bits) + 1
         dims = nb * self.edge
         mark = np.zeros(int(np.prod(dims)), np.uint8)
-        if len(starts):
-            b0, b1, b2 = (self._kdt(x) for x in base)
-            d1, d2 = self._kdt(dims[1]), self._kdt(dims[2])
-            for kx, ky, kz in self._ray_parts(starts, stops):
-                flat = ((kx - b0) * d1 + (ky - b1)) * d2 + (kz - b2)
-                # clipped segments stay inside the box; guard the rounding at corners anyway
-                mark[np.clip(flat, 0, len(mark) - 1)] = _FREE
-        mark[self._flat(hit - base, dims)] = _HIT
+        mark_rays(starts / self.resolution, stops / self.resolution, base, dims, mark)
+        mark[self._flat(hit - base, dims)] = HIT
         # Only the marked voxels are updated: a scan marks ~10 % of the blocks' voxels it
-        # touches, so gathering those (not whole blocks) is most of this function's speed.
-        idx = np.flatnonzero(mark)
-        val = mark[idx]
-        kz = idx % dims[2]
-        rest = idx // dims[2]
-        ky = rest % dims[1]
-        kx = rest // dims[1]
-        e, bits = self.edge, self.bits
-        block = ((kx >> bits) * nb[1] + (ky >> bits)) * nb[2] + (kz >> bits)
-        off = (((kx & (e - 1)) * e) + (ky & (e - 1))) * e + (kz & (e - 1))
-        present = np.zeros(int(np.prod(nb)), bool)
-        present[block] = True
-        touched = np.flatnonzero(present)
-        bi, bj, bk = np.unravel_index(touched, tuple(nb))
-        row_of = np.zeros(len(present), np.int64)
-        row_of[touched] = self._rows_for(np.stack([bi, bj, bk], axis=1) + (base >> bits))
-        rows = row_of[block]
-
-        lo = self._lo[rows, off]
-        known = self._known[rows, off]
-        was_occ = known & (lo >= self.l_occ)
-        lo += self._delta[val]                                # eq 14: L += L(n | z_h)
-        np.clip(lo, self.l_min, self.l_max, out=lo)
-        now_occ = lo >= self.l_occ                            # every marked voxel is known now
-        self._lo[rows, off] = lo
-        self._known[rows, off] = True
-
-        changed = np.flatnonzero((now_occ != was_occ) | ~known)
-        keys = np.stack([kx[changed], ky[changed], kz[changed]], axis=1) + base
-        occ_now, occ_was, new = now_occ[changed], was_occ[changed], ~known[changed]
-        return MapChange(keys[occ_now & ~occ_was], keys[occ_was & ~occ_now], keys[new])
+        # touches, so visiting those (not whole blocks) is most of this function's speed.
+        touched = np.flatnonzero(touched_blocks(mark, dims, bits, nb))
+        row_of = np.zeros(int(np.prod(nb)), np.int64)
+        row_of[touched] = self._rows_for(np.stack(np.unravel_index(touched, tuple(nb)), axis=1)
+                                         + (base >> bits))     # may grow the pool: then read it
+        keys, now, was, new = update_marked(mark, dims, bits, nb, row_of, self._lo, self._known,
+                                            self._delta, self.l_min, self.l_max, self.l_occ)
+        keys += base
+        return MapChange(keys[now & ~was], keys[was & ~now], keys[new])
 
     # ---- internals -----------------------------------------------------------------------
     def _clip_segments(self, origin, ends):

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from agv_agent.mapping.bilinear import sample_edge_padded
 from agv_agent.planner.types import PlanContext
 from agv_agent.robot import RobotParams
 from agv_agent.planner.window import admissible
@@ -53,24 +54,16 @@ def field_lookup(field, x, y):
 
     Interpolating between cell centres keeps clearances smooth along a rollout: with the
     nearest-cell lookup a trajectory's clearance jumps by up to ~0.7 cell, which flips
-    samples in and out of legality near obstacles.
+    samples in and out of legality near obstacles. (A compiled loop: mapping/bilinear.py.)
     """
+    x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+    out = np.empty(x.shape)
     h, w = field.dist.shape
-    u = (np.asarray(x) - field.origin[0]) * (1.0 / field.resolution) - 0.5
-    v = (np.asarray(y) - field.origin[1]) * (1.0 / field.resolution) - 0.5
-    c0 = np.floor(u)
-    r0 = np.floor(v)
-    fu, fv = u - c0, v - r0
-    inside = (r0 >= -1) & (r0 < h) & (c0 >= -1) & (c0 < w)
-    # corner (r0, c0) in the edge-padded field: reading it and its +1 neighbours there gives
-    # exactly the values of clipping each corner index into the unpadded field
-    stride = w + 2
-    i00 = (np.clip(r0, -1, h - 1).astype(np.int64) + 1) * stride \
-        + np.clip(c0, -1, w - 1).astype(np.int64) + 1
-    d = field.edge_padded()
-    top = d.take(i00) * (1.0 - fu) + d.take(i00 + 1) * fu
-    bot = d.take(i00 + stride) * (1.0 - fu) + d.take(i00 + stride + 1) * fu
-    return np.where(inside, top * (1.0 - fv) + bot * fv, 0.0)
+    sample_edge_padded(field.edge_padded(), h, w, float(field.origin[0]),
+                       float(field.origin[1]), 1.0 / field.resolution,
+                       np.ascontiguousarray(x).reshape(-1), np.ascontiguousarray(y).reshape(-1),
+                       out.reshape(-1))
+    return out
 
 
 def map_cell_error(field) -> float:
@@ -127,8 +120,11 @@ class ObstacleCritic(Critic):
 
     def __init__(self, scale: float, robot: RobotParams, cap: float, margin: float,
                  recovery_steps: int, mode: str = "arc", arc_step: float = 0.1,
-                 extra_discs=None):
+                 extra_discs=None, commit_cycles: int = 0):
         super().__init__(scale)
+        # control cycles a plan may be held beyond the next one (replan_every > 1): eq 11
+        # then leaves room to drive them before braking (window.admissible commit_time)
+        self.commit_cycles = commit_cycles
         # extra_discs(ctx) -> (N, 3) [x, y, radius]: more obstacles on the arcs (the improved
         # planner passes the AGVs its camera would see within r_s); None for the classic DWA
         self.extra_discs = extra_discs
@@ -202,7 +198,8 @@ class ObstacleCritic(Critic):
             hit = self.per_step[:, :self.recovery_steps].min(axis=1) < self.limit
             return {"collision": hit}
         return {"collision": self.clear < self.limit,
-                "admissible": ~admissible(cand.v, cand.w, self.dist, self.robot)}
+                "admissible": ~admissible(cand.v, cand.w, self.dist, self.robot,
+                                          self.commit_cycles * cand.dt)}
 
 
 class VelocityCritic(Critic):

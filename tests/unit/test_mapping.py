@@ -292,3 +292,30 @@ def test_unknown_policy_occupied_blocks_unseen_ground_only():
     assert seen.size > 500 and not seen.any()          # the observed floor band is free
     assert f.occupied[f.cell_of(-1.0, 0.0)]            # behind the camera: unknown, blocked
     assert not f.occupied[f.cell_of(1.5, 0.0)]         # ahead: seen free
+
+
+def test_a_scan_updates_exactly_the_voxels_its_rays_cross_and_its_hits_fall_in():
+    """insert_rays (compiled, raycast.py) against the set arithmetic it implements: every
+    voxel a ray crosses gets one miss, every voxel a hit falls in one hit and no miss."""
+    rng = np.random.default_rng(5)
+    m = OccupancyMap3D(0.1, key_min=(-40, -40, 0), key_max=(40, 40, 9))
+    expected: dict = {}
+    for _ in range(4):
+        origin = rng.uniform(-0.5, 0.5, 3) + [0, 0, 0.4]
+        ends = origin + rng.uniform(-2.5, 2.5, (200, 3))
+        hits = ends[:120]
+        ch = m.insert_rays(origin, ends, hits)
+        crossed = {tuple(k) for k in m.ray_keys(origin, ends).tolist()
+                   if all(-40 <= k[i] <= 40 for i in range(2)) and 0 <= k[2] <= 9}
+        hit = {tuple(k) for k in m.key_of(hits).tolist()
+               if all(-40 <= k[i] <= 40 for i in range(2)) and 0 <= k[2] <= 9}
+        was_known = set(expected)
+        for k in crossed - hit:
+            expected[k] = min(max(expected.get(k, 0.0) + logodds(0.4), logodds(0.1192)),
+                              logodds(0.971))
+        for k in hit:
+            expected[k] = min(expected.get(k, 0.0) + logodds(0.7), logodds(0.971))
+        assert {tuple(k) for k in ch.became_known.tolist()} == set(expected) - was_known
+    keys = np.array(sorted(expected))
+    assert set(map(tuple, m.known_keys().tolist())) == set(expected)
+    assert np.allclose(m.log_odds(keys), [expected[tuple(k)] for k in keys.tolist()], atol=1e-5)

@@ -1,0 +1,34 @@
+"""Compile or load the numba kernels before the fleet needs them.
+
+The kernels (mapping/raycast.py, mapping/bilinear.py) are compiled on first use and cached in
+__pycache__ (numba `cache=True`), so a machine compiles each source version once and every
+process after that loads the machine code. `warm()` runs each kernel on a tiny input:
+- the launcher calls it before it starts the fleet's processes, so that on a fresh checkout
+  32 agents do not each compile the same kernels at once on a 2-core box;
+- every agent calls it before it joins, so its first camera frame does not pay the load
+  inside a control cycle.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def warm() -> float:
+    """Compile (first time) or load every kernel; returns the seconds it took."""
+    from agv_agent.mapping.bilinear import sample_edge_padded
+    from agv_agent.mapping.raycast import mark_rays, touched_blocks, update_marked
+
+    t0 = time.perf_counter()
+    one = np.zeros(1)
+    sample_edge_padded(np.zeros(9, np.float32), 1, 1, 0.0, 0.0, 1.0, one, one, np.empty(1))
+    dims = np.array([16, 16, 16], np.int64)
+    nb = np.ones(3, np.int64)
+    mark = np.zeros(16 ** 3, np.uint8)
+    mark_rays(np.full((1, 3), 0.5), np.full((1, 3), 2.5), np.zeros(3, np.int64), dims, mark)
+    touched_blocks(mark, dims, 4, nb)
+    update_marked(mark, dims, 4, nb, np.zeros(1, np.int64),
+                  np.zeros((1, 16 ** 3), np.float32), np.zeros((1, 16 ** 3), bool),
+                  np.zeros(3, np.float32), np.float32(-2), np.float32(3.5), np.float32(0))
+    return time.perf_counter() - t0
