@@ -362,6 +362,10 @@ class AgentNode:
         with self.cond:   # implausible_state (agv_agent/link.py), counted in zenoh threads
             counters.update(self.link.counters if self.link is not None else {})
         counters.update(self._runtime_counters())
+        if final:      # the kernel walks the page tables for it: once, not every second
+            pss = proportional_memory_mb()
+            if pss is not None:
+                counters["pss_mb"] = pss
         for key, n in self.drops.dropped.items():
             counters[f"dropped_{key}"] = n
         with self._count_lock:
@@ -422,6 +426,20 @@ def os_threads() -> int:
         return len(os.listdir("/proc/self/task"))
     except OSError:
         return 0
+
+
+def proportional_memory_mb() -> float | None:
+    """This process's proportional set size [MB] (Linux): its private pages plus its share of
+    pages it maps with others. Agents of one box share their libraries' code (numba's LLVM
+    is ~50 MB of it), which rss_mb counts in full in every process; None where unknown."""
+    try:
+        with open("/proc/self/smaps_rollup") as f:
+            for line in f:
+                if line.startswith("Pss:"):
+                    return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
 
 
 def cpus_allowed() -> int:

@@ -21,7 +21,7 @@ from world_sim.scenario import obstacles_from_tables
 TIMING_KEYS = ("timing", "exit_codes")
 # per-agent runtime counters from the agents' stats messages, reported under timing.agents
 RUNTIME_KEYS = ("cycles", "cpu_ms_p50", "cpu_ms_p99", "cycle_ms_p50", "cycle_ms_p99",
-                "latency_ms_p50", "latency_ms_p99", "msgs_in", "missed_cycles", "rss_mb",
+                "latency_ms_p50", "latency_ms_p99", "msgs_in", "missed_cycles", "rss_mb", "pss_mb",
                 "state_subscriptions", "context_switches", "os_threads", "cpus_allowed",
                 # where a cycle's CPU goes: the process (all threads) and the control thread's
                 # map / plan / track stages and whole step (agv_agent.brain.STAGES), means

@@ -125,6 +125,7 @@ def test_bench_fleet_keeps_its_runs_and_a_held_plan_run_traces_exactly(tmp_path)
     # an agent process: Zenoh's runtime threads at least, and it switched threads while running
     assert row["os_threads_per_agent"] >= 4 and row["context_switches_per_agent_s"] > 0
     assert out["pin_agents"] and row["cpus_per_agent"] == 1    # each agent on one CPU
+    assert 0 < row["pss_mb_mean"] <= row["rss_mb"]             # shared pages split, not more
     run_dir = tmp_path / "agents3" / "run"
     s = json.loads((run_dir / "summary.json").read_text())
     planned = [m for k, m in McapLog(run_dir / "fleet.mcap").decoded()

@@ -6,7 +6,9 @@ msgs_in_per_agent_s, latency_ms_p99, ...}, ...]}:
   world by the next period; lockstep, the share of agent cycles longer than the period;
 - cycle_ms: the agent process's CPU time per control cycle (all its threads), median of the
   agents' p50 and the largest p99;
-- rss_mb: peak resident memory of the largest agent process;
+- rss_mb: peak resident memory of the largest agent process; pss_mb_mean: an agent's
+  proportional set size at the end (shared library pages split between the processes that
+  map them: what N agents add to the box), mean over agents;
 - msgs_in_per_agent_s: messages an agent receives per sim second (mean over agents);
 - latency_ms_p99: state latency from a neighbour's publish to the receiving agent's planner,
   the p99 over every delivery in the fleet (pooled histograms, agv_agent.latency: read at the
@@ -127,6 +129,8 @@ def run(args) -> dict:
             "cycle_ms_p50": round(float(np.median(col("cpu_ms_p50"))), 3),
             "cycle_ms_p99": round(float(max(col("cpu_ms_p99"))), 3),
             "rss_mb": round(float(max(col("rss_mb"))), 1),
+            # the same memory with shared pages (libraries) split between the processes
+            "pss_mb_mean": round(float(np.mean(col("pss_mb"))), 1) if col("pss_mb") else None,
             "msgs_in_per_agent_s": round(float(np.mean(col("msgs_in"))) / sim, 1),
             "latency_ms_p99": s["timing"].get("latency_ms_p99_fleet"),
             "latency_ms_p50": s["timing"].get("latency_ms_p50_fleet"),
