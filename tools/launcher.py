@@ -175,25 +175,41 @@ class Fleet:
 
 
 # Measured on a 2-core box (README "big-fleet profile"): with the default profile a realtime
-# fleet keeps up to about 4 camera-mapping AGVs per core and falls off a cliff by 8.
+# fleet keeps up to about 4 camera-mapping AGVs per core and falls off a cliff by 8; the
+# big-fleet profile keeps 8 per core and misses 0.08-0.19 at 16; the large-fleet profile
+# keeps 16 per core (0.001-0.006 missed at N = 32 on 2 cores).
 AGENTS_PER_CORE_DEFAULT_PROFILE = 8
+AGENTS_PER_CORE_BIG_FLEET = 12
 BIG_FLEET_FLAGS = "--set planner.replan_every=2 --set mapping.pixel_stride=2"
+LARGE_FLEET_FLAGS = ("--set planner.replan_every=3 --set mapping.pixel_stride=2 "
+                     "--set camera.rate_hz=2.5")
+
+
+def _setting(agent, table: str, key: str, default):
+    return getattr(agent.sections.get(table), key, default)
 
 
 def load_hint(sc: Scenario, cores: int | None) -> str | None:
-    """A realtime run of more camera-mapping AGVs than this box keeps real time with the
-    default profile: what to expect and the flags that halve an agent's CPU (None if fine)."""
+    """A realtime run of more camera-mapping AGVs than this box keeps real time with their
+    profile: what to expect and the flags of the next cheaper profile (None if fine)."""
     cores = max(1, cores or 1)
-    heavy = [a for a in sc.agents if a.kinds.get("mapping") == "camera" and (
-        getattr(a.sections.get("planner"), "replan_every", 1) == 1
-        or getattr(a.sections.get("mapping"), "pixel_stride", 1) == 1)]
-    if len(heavy) < AGENTS_PER_CORE_DEFAULT_PROFILE * cores:
-        return None
-    return (f"note: {len(heavy)} camera-mapping AGVs in realtime on {cores} core(s): with this "
-            "profile expect missed deadlines (an AGV brakes when its command is late); "
-            f"{BIG_FLEET_FLAGS} plans every other cycle and maps every second pixel, "
-            "35-45 % less CPU per agent, and --pin-agents keeps each agent on one core "
-            "(README, 'big-fleet profile')")
+    camera = [a for a in sc.agents if a.kinds.get("mapping") == "camera"]
+    default = [a for a in camera if _setting(a, "planner", "replan_every", 1) == 1
+               or _setting(a, "mapping", "pixel_stride", 1) == 1]
+    not_large = [a for a in camera if _setting(a, "planner", "replan_every", 1) < 3
+                 or _setting(a, "mapping", "pixel_stride", 1) == 1
+                 or _setting(a, "camera", "rate_hz", 5.0) > 2.5]
+    head = (f"note: {len(camera)} camera-mapping AGVs in realtime on {cores} core(s): with "
+            "this profile expect missed deadlines (an AGV brakes when its command is late); ")
+    if len(camera) >= AGENTS_PER_CORE_BIG_FLEET * cores and not_large:
+        return head + (f"{LARGE_FLEET_FLAGS} plans every third cycle on 2.5 Hz frames of every "
+                       "second pixel, about 60 % less CPU per agent, and --pin-agents keeps "
+                       "each agent on one core (README, 'large-fleet profile')")
+    if len(default) >= AGENTS_PER_CORE_DEFAULT_PROFILE * cores:
+        return head + (f"{BIG_FLEET_FLAGS} plans every other cycle and maps every second "
+                       "pixel, 35-45 % less CPU per agent, and --pin-agents keeps each agent "
+                       "on one core (README, 'big-fleet profile')")
+    return None
 
 
 def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[int, dict | None]:
