@@ -60,6 +60,21 @@ def alive(pid: int) -> bool:
     return state != "Z"
 
 
+def wait_matched(session: zenoh.Session, key: str, timeout: float = 20.0) -> None:
+    """Return once a subscriber somewhere matches `key` for this session. A subscriber's
+    declaration reaches the other sessions (through a router) a little after it is made;
+    a put before that reaches nobody, which a test then waits out in vain."""
+    pub = session.declare_publisher(key)
+    matched = threading.Event()
+    listener = pub.declare_matching_listener(lambda status: status.matching and matched.set())
+    try:
+        if not pub.matching_status.matching:
+            assert matched.wait(timeout), f"no subscriber matched {key} within {timeout:.0f} s"
+    finally:
+        listener.undeclare()
+        pub.undeclare()
+
+
 class Bus:
     """A test's own Zenoh session that collects decoded messages by key."""
 

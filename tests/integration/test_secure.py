@@ -18,7 +18,7 @@ import pytest
 import zenoh
 from agv_tools.launcher import free_port
 from agv_tools.secure import SecureParams, generate
-from fleet import Bus, cli, processes, run
+from fleet import Bus, cli, processes, run, wait_matched
 
 from agv_agent import protocol
 from agv_agent.protocol import VERSION_KEY, Keys
@@ -114,6 +114,7 @@ def test_no_credentials_cannot_join(secure):
         bus = Bus(rec)
         heard = []
         sub = intruder.declare_subscriber(K.all, lambda s: heard.append(str(s.key_expr)))
+        wait_matched(world, K.links)           # the recorder's subscription has reached it
         for i in range(3):
             intruder.put(K.faults, protocol.encode("faults", kind="blackout", agents=["agv1"]))
             world.put(K.links, protocol.encode("links", tick=i, t=0.1 * i, hear={}))
@@ -138,6 +139,8 @@ def test_agv2_credentials_cannot_speak_for_others(secure, mode):
             q.key_expr, protocol.encode("config", agent={}, world={})))
         token = rogue.liveliness().declare_token(K.alive("agv3"))
         rounds = 3
+        wait_matched(rogue, K.state("agv2"))    # the positive controls' routes are up
+        wait_matched(operator, K.faults)
         for i in range(rounds):
             rogue.put(K.state("agv3"), protocol.encode("state", **_state("agv3", i)))
             rogue.put(K.plan("agv3"), protocol.encode("plan", id="agv3", tick=i, t=0.0,
