@@ -16,7 +16,6 @@ from agv_agent.mapping.grid import DistanceField
 from agv_agent.odometry import Odometry
 from agv_agent.params import from_table
 from agv_agent.planner import PlannerParams, make_planner
-from agv_agent.planner.critics import field_lookup, map_cell_error
 from agv_agent.planner.dwa import NO_SAMPLE, discs, heard_recently
 from agv_agent.planner.types import ARRIVED, STOPPED, NeighbourState, Plan, PlanContext
 from agv_agent.planner.window import dynamic_window
@@ -28,7 +27,6 @@ from world_sim.scenario import obstacles_from_tables
 
 PRIOR_RESOLUTION = 0.05          # m; the prior map's grid
 STAGES = ("map", "plan", "track", "step")   # per-stage CPU counters; "step" is the whole step
-MAP_CHECK_FROM = 3               # replan_every from which a new frame re-checks a held plan
 RUN_SAMPLES = 100_000            # timing samples kept per series: a 2.8 h run at 10 Hz
 
 
@@ -216,14 +214,14 @@ class AgentBrain:
         plan's way (`_held_plan_clear`)."""
         every = self.planner.p.replan_every
         if self.last_plan is None or every == 1 or NO_SAMPLE in self.last_plan.rejected:
-            # a brake (no admissible sample) is not held: it slows by acc_v * dt (eq 10's
-            # window), and held for 4 cycles a warehouse-8 AGV at 0.65 m/s braked at a
-            # quarter of that into a rack. Re-planned every cycle, it brakes at full rate.
+            # a brake (no admissible sample) is not held: one brake slows by acc_v * dt (eq
+            # 10's window), so held for 4 cycles it brakes at a quarter of the AGV's rate.
+            # Planning every third cycle, a warehouse-8 AGV at 0.65 m/s braked so into a rack
+            # (lockstep seed 3, `agv-fleet trace`). Re-planned every cycle: full rate.
             return True
         age = self.plan_age + self.step_ticks     # the last plan's age at this cycle [ticks]
         if age < every:
-            if self._held_plan_clear(ctx, age) and \
-                    not (new_frame and every >= MAP_CHECK_FROM and self._held_plan_blocked(ctx, age)):
+            if self._held_plan_clear(ctx, age):
                 return False
             self.counters.early_plans += 1
             return True
@@ -238,7 +236,7 @@ class AgentBrain:
         if not nbs:
             return True
         p = self.planner.p
-        steps = max(1, int(round(p.reach_time / self.dt)))
+        steps = max(1, round(p.reach_time / self.dt))
         traj = self.last_plan.trajectory[min(age, len(self.last_plan.trajectory) - 1):][:steps]
         t = self.dt * np.arange(1, len(traj) + 1)
         for nb in nbs:
@@ -249,20 +247,6 @@ class AgentBrain:
             if np.any(dx * dx + dy * dy < gap * gap):
                 return False
         return True
-
-    def _held_plan_blocked(self, ctx: PlanContext, age: int) -> bool:
-        """Does the new frame's map put an obstacle within reach_time on the held plan: does
-        its footprint come nearer to a map obstacle than half the safety margin? Planning
-        every third cycle, a plan is held across a frame for up to two cycles, and without
-        this check one of 8 lockstep warehouse-8 runs drove into a rack it had just seen.
-        Only from replan_every = MAP_CHECK_FROM: at 2 it changed nothing for safety and made
-        the fleet slower (more cycles both map and plan)."""
-        p = self.planner.p
-        steps = max(1, int(round(p.reach_time / self.dt)))
-        traj = self.last_plan.trajectory[min(age, len(self.last_plan.trajectory) - 1):][:steps]
-        clear = field_lookup(ctx.field, traj[:, 0], traj[:, 1]) \
-            - (self.robot.radius + map_cell_error(ctx.field))
-        return bool(np.any(clear < 0.5 * p.safety_margin))
 
     def _held_plan(self, ctx: PlanContext) -> Plan:
         """Between plans: the last plan's trajectory from where this cycle starts on it, its

@@ -38,7 +38,7 @@ class Samples:
         self._buf[self._next] = x          # full: overwrite the oldest
         self._next = (self._next + 1) % self.maxlen
 
-    def copy(self) -> "Samples":
+    def copy(self) -> Samples:
         """An independent copy (for a reader to take under its lock, and use outside it)."""
         out = Samples(self.maxlen)
         out._buf, out._n, out._next = self._buf[:self._n].copy(), self._n, self._next

@@ -21,7 +21,6 @@ import numpy as np
 from agv_agent.mapping.raycast import HIT, mark_rays, touched_blocks, update_marked
 
 
-
 def logodds(p: float) -> float:
     """Eq 14: L = log(P / (1 - P))."""
     return math.log(p / (1.0 - p))

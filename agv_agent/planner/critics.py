@@ -120,11 +120,8 @@ class ObstacleCritic(Critic):
 
     def __init__(self, scale: float, robot: RobotParams, cap: float, margin: float,
                  recovery_steps: int, mode: str = "arc", arc_step: float = 0.1,
-                 extra_discs=None, commit_cycles: int = 0):
+                 extra_discs=None):
         super().__init__(scale)
-        # control cycles a plan may be held beyond the next one (replan_every > 1): eq 11
-        # then leaves room to drive them before braking (window.admissible commit_time)
-        self.commit_cycles = commit_cycles
         # extra_discs(ctx) -> (N, 3) [x, y, radius]: more obstacles on the arcs (the improved
         # planner passes the AGVs its camera would see within r_s); None for the classic DWA
         self.extra_discs = extra_discs
@@ -198,8 +195,7 @@ class ObstacleCritic(Critic):
             hit = self.per_step[:, :self.recovery_steps].min(axis=1) < self.limit
             return {"collision": hit}
         return {"collision": self.clear < self.limit,
-                "admissible": ~admissible(cand.v, cand.w, self.dist, self.robot,
-                                          self.commit_cycles * cand.dt)}
+                "admissible": ~admissible(cand.v, cand.w, self.dist, self.robot)}
 
 
 class VelocityCritic(Critic):

@@ -203,7 +203,7 @@ def classic_critics(params: PlannerParams, robot: RobotParams, extra_discs=None)
     return [HeadingCritic(params.heading_weight, robot),
             ObstacleCritic(params.dist_weight, robot, params.dist_cap, params.safety_margin,
                            params.recovery_horizon_steps, params.dist_mode,
-                           extra_discs=extra_discs, commit_cycles=params.held_cycles()),
+                           extra_discs=extra_discs),
             VelocityCritic(params.velocity_weight)]
 
 

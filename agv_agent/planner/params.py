@@ -71,12 +71,6 @@ class PlannerParams:
     yield_timeout_s: float = 25.0    # give up waiting/retreating for one neighbour after this [s]
     priority_cooldown_s: float = 5.0 # ...and ignore that conflict for this long [s]
 
-    def held_cycles(self) -> int:
-        """Cycles a plan may be kept beyond the next one: every replan_every-th cycle, one
-        more when that cycle has a camera frame (AgentBrain._plan_due); 0 when planning every
-        cycle."""
-        return 0 if self.replan_every == 1 else self.replan_every
-
     def __post_init__(self):
         if not (isinstance(self.replan_every, int) and 1 <= self.replan_every <= 5):
             raise ValueError("planner replan_every must be an integer from 1 to 5 (control "

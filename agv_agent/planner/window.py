@@ -33,19 +33,12 @@ def sample_grid(vd, n_v: int, n_w: int, v_cap: float = np.inf):
     return vv.ravel(), ww.ravel()
 
 
-def admissible(v, w, dist, robot: RobotParams, commit_time: float = 0.0):
+def admissible(v, w, dist, robot: RobotParams):
     """Eq 11: (v, w) may be kept only if the AGV can still brake within the distance `dist`.
 
     v, w, dist: (S,) arrays; dist is the trajectory's clearance to obstacles [m]. Returns a bool
     mask of admissible samples (V_a).
-
-    commit_time: how long the AGV keeps (v, w) before its next plan could brake [s]; eq 11
-    assumes the next cycle (0). A planner that plans every n-th cycle is committed for up to n
-    more: then v * commit_time + v^2 / (2 b) <= dist, i.e. |v| <= sqrt((b t)^2 + 2 b d) - b t.
-    Planning every third cycle without it, a warehouse-8 AGV turning at 0.8 m/s beside a rack
-    held plans that were admissible when made until no sample was, and braked into the rack.
     """
     d = np.maximum(dist, 0.0)
-    bt = robot.brake_v * commit_time
-    return (np.abs(v) <= np.sqrt(bt * bt + 2.0 * d * robot.brake_v) - bt) & \
+    return (np.abs(v) <= np.sqrt(2.0 * d * robot.brake_v)) & \
         (np.abs(w) <= np.sqrt(2.0 * d * robot.brake_w))

@@ -125,25 +125,6 @@ def test_a_skipped_sense_does_not_double_the_measured_speed(tmp_path):
     assert speeds[1:] == pytest.approx([true_v] * 5, rel=1e-9)
 
 
-@pytest.mark.parametrize("every, new_frame, rack, planned", [
-    (3, True, True, True), (3, False, True, False), (3, True, False, False),
-    (2, True, True, False)], ids=["frame-shows-rack", "no-frame", "frame-clear", "every-2"])
-def test_planning_every_third_cycle_a_frame_that_shows_an_obstacle_on_the_held_plan_replans(
-        tmp_path, every, new_frame, rack, planned):
-    from agv_agent.mapping.grid import DistanceField
-
-    brain = _brain(tmp_path, f"\n[planner]\nreplan_every = {every}\n", "mpc")
-    brain.step({"tick": 0, "t": 0.0, "enc": [0, 0]}, [])
-    f = brain.field
-    occ = f.occupied.copy()
-    if rack:     # a new obstacle on the held trajectory 0.5 s ahead
-        x, y, _ = brain.last_plan.trajectory[5]
-        occ[int((y - f.origin[1]) / f.resolution), int((x - f.origin[0]) / f.resolution)] = True
-    ctx = SimpleNamespace(neighbours=[], field=DistanceField.from_occupancy(occ, f.origin,
-                                                                            f.resolution))
-    assert brain._plan_due(new_frame, ctx) == planned
-
-
 def test_a_brake_is_not_held_planning_every_third_cycle(tmp_path):
     """No admissible sample: the brake slows by one window (acc_v * dt) per plan, so it is
     re-planned every cycle whatever replan_every says."""

@@ -54,16 +54,6 @@ def test_admissible_is_eq11():
     assert admissible(v, w, d, ROBOT).tolist() == [True, False, True, False]
 
 
-def test_a_plan_held_for_more_cycles_must_leave_room_to_drive_them_before_braking():
-    # brake_v = 1: at 0.4 m/s a 0.3 s commitment drives 0.12 m, then brakes in 0.08 m
-    v, w = np.array([0.4, 0.4]), np.zeros(2)
-    assert admissible(v, w, np.array([0.2 - 1e-9, 0.2 + 1e-9]), ROBOT,
-                      commit_time=0.3).tolist() == [False, True]
-    assert admissible(v, w, np.array([0.1, 0.1]), ROBOT).tolist() == [True, True]
-    assert PlannerParams(replan_every=1).held_cycles() == 0
-    assert PlannerParams(replan_every=3).held_cycles() == 3
-
-
 def test_sample_grid_has_enough_samples_and_honours_the_cap():
     p = PlannerParams()
     vd = dynamic_window(0.5, 0.0, ROBOT, 0.1)
