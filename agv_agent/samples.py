@@ -4,7 +4,8 @@ An agent appends a few samples every control cycle (stage CPU times, the cycle's
 and every received state (its latency), and reports their p50 / p99 once a second. Lists of
 Python floats handed to np.percentile cost 2.6 ms per report at 20 000 samples, on the control
 thread, so one cycle a second was late by that much. Here a sample is one store into a numpy
-buffer and a report one np.percentile over it (about 0.1 ms).
+buffer and a report one np.percentile call per series (0.36 ms at 20 000 samples, far less
+for the few thousand of a typical run).
 """
 from __future__ import annotations
 

@@ -3,8 +3,10 @@
 The update itself is numpy; these are its three per-voxel loops, which numpy could only do as
 a dozen whole-array passes (repeat, cumsum, divmod, fancy indexing) over ~10 000 voxels a
 frame. Compiled (numba, no fastmath: the same IEEE operations in the same order) they give
-bit-for-bit the voxels and log-odds of the numpy formulation in tests/unit/test_raycast.py,
-in a fifth of the time. `nogil`: Zenoh's receiving threads run meanwhile.
+bit-for-bit the voxels and log-odds of the numpy code they replaced (300 recorded frames,
+commit 6df7086), in under half its time (0.94 -> 0.43 ms a frame). tests/unit/test_mapping.py
+checks them against dense ray sampling, plain set arithmetic and OctoMap. `nogil`: Zenoh's
+receiving threads run meanwhile.
 
 Scratch box: a dense uint8 array over the scan's block-aligned key box, flat index
 ((x * dims[1]) + y) * dims[2] + z of the key relative to `base`; 0 = untouched, FREE, HIT.
