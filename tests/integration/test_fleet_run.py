@@ -54,6 +54,21 @@ def test_two_lockstep_runs_of_one_seed_are_identical(tmp_path):
     assert without_timing(c)["agents"] != without_timing(a)["agents"]   # the seed matters
 
 
+def test_a_run_without_recording_summarises_the_same_from_its_four_subscriptions(tmp_path):
+    """Not recording, the launcher subscribes only to events, truth, states and stats (so the
+    agents publish no plans and the world sends each frame once): the summary must not lose
+    anything by it, and every agent's counters must still arrive."""
+    flags = ("--planner", "improved", "--map", "prior", "--seed", "2")
+    a = run_fleet("paper-random", tmp_path / "a", *flags)
+    b = run_fleet("paper-random", tmp_path / "b", *flags, "--no-record")
+    assert not (tmp_path / "b" / "fleet.mcap").exists()
+    assert set(b["timing"]["agents"]) == {"agv1", "agv2", "agv3"}
+    assert all(ag["cycles"] > 0 for ag in b["timing"]["agents"].values())
+    a.pop("exit_codes"), b.pop("exit_codes")
+    assert json.dumps(without_timing(a), sort_keys=True) == json.dumps(without_timing(b),
+                                                                      sort_keys=True)
+
+
 def test_sigint_to_the_launcher_leaves_no_child_process(tmp_path):
     p = subprocess.Popen(cli("run", "paper-random", "--out", str(tmp_path), "--realtime",
                              "--map", "prior"),
