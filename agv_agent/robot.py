@@ -68,18 +68,25 @@ def unicycle_step(x: float, y: float, th: float, v: float, w: float, dt: float):
     return x + v * dt * math.cos(th), y + v * dt * math.sin(th), th + w * dt
 
 
-def rollout(pose, v, w, dt: float, steps: int) -> np.ndarray:
+def rollout(pose, v, w, dt: float, steps: int, turn_steps=None) -> np.ndarray:
     """Eq 8 iterated for every (v, w) sample at once.
 
     pose: (3,) start pose; v, w: (S,) arrays. Returns (S, steps, 3): the poses after 1..steps
-    periods of constant (v, w). Vectorised over samples and closed-form in time: theta is linear
-    in time, so each step is a cumulative sum of the eq-8 increments.
+    periods of (v, w). With `turn_steps` (S,) the turn rate w holds for that many periods and
+    the sample goes straight on after them; otherwise (v, w) is constant. Vectorised over
+    samples and closed-form in time: each step is a cumulative sum of the eq-8 increments.
     """
     v = np.asarray(v, dtype=float)[:, None]
     w = np.asarray(w, dtype=float)[:, None]
     k = np.arange(steps, dtype=float)[None, :]
+    if turn_steps is not None:
+        turns = np.asarray(turn_steps, dtype=float)[:, None]
+        k = np.minimum(k, turns)
     th_prev = pose[2] + w * dt * k                      # theta at the start of each step
     xs = pose[0] + np.cumsum(v * dt * np.cos(th_prev), axis=1)
     ys = pose[1] + np.cumsum(v * dt * np.sin(th_prev), axis=1)
-    ths = th_prev + w * dt
+    if turn_steps is None:
+        ths = th_prev + w * dt
+    else:
+        ths = pose[2] + w * dt * np.minimum(np.arange(1, steps + 1)[None, :], turns)
     return np.stack([xs, ys, ths], axis=-1)

@@ -377,18 +377,20 @@ def print_table(summary: dict, out: Path, stream=sys.stdout) -> None:
     s = summary
     print(f"\n{s['scenario']}  planner={s['planner']}  seed={s['seed']}  mode={s['mode']}  "
           f"end={s['end_reason']} at {s['sim_time_s']} s", file=stream)
-    print(f"{'agent':<10}{'reached':>8}{'time_s':>9}{'path_m':>9}{'clear_m':>9}"
+    print(f"{'agent':<10}{'reached':>8}{'time_s':>9}{'lb_s':>8}{'path_m':>9}{'clear_m':>9}"
           f"{'effort':>9}", file=stream)
     for i, a in s["agents"].items():
         t = "-" if a["time_s"] is None else f"{a['time_s']:.1f}"
+        lb = "-" if a.get("lb_time_s") is None else f"{a['lb_time_s']:.1f}"
         c = "-" if a["min_obstacle_clearance_m"] is None else f"{a['min_obstacle_clearance_m']:.2f}"
         e = "-" if a["control_effort"] is None else f"{a['control_effort']:.2f}"
-        print(f"{i:<10}{'yes' if a['reached'] else 'no':>8}{t:>9}{a['path_length_m']:>9.2f}"
-              f"{c:>9}{e:>9}", file=stream)
+        print(f"{i:<10}{'yes' if a['reached'] else 'no':>8}{t:>9}{lb:>8}"
+              f"{a['path_length_m']:>9.2f}{c:>9}{e:>9}", file=stream)
     sep = s["min_separation_m"]
     print(f"success={s['success']}  collisions={len(s['collisions'])}  "
           f"min_separation_m={'-' if sep is None else f'{sep:.2f}'}  "
-          f"makespan_s={s['makespan_s']}  rtf={s['timing'].get('rtf')}", file=stream)
+          f"makespan_s={s['makespan_s']}  makespan_lb_s={s.get('makespan_lb_s')}  "
+          f"efficiency={s.get('efficiency')}  rtf={s['timing'].get('rtf')}", file=stream)
     files = ", ".join(str(out / f) for f in ("summary.json", "fleet.mcap", "trajectories.png")
                       if (out / f).exists())
     print(f"files: {files}", file=stream)

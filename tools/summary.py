@@ -13,7 +13,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agv_agent import latency
+from agv_agent.robot import RobotParams
 from world_sim.geometry import Bounds, obstacle_gap
+from world_sim.lower_bound import LowerBound
 from world_sim.scenario import obstacles_from_tables
 
 # fields that legitimately differ between two identical runs (exit_codes: added by the launcher,
@@ -34,6 +36,8 @@ class _Agent:
     radius: float
     goal: tuple
     tolerance: float
+    start: tuple | None = None
+    v_max: float = RobotParams.v_max     # logs written before v_max was in agents_info
     path_length: float = 0.0
     last_xy: tuple | None = None
     min_clearance: float = math.inf
@@ -94,7 +98,10 @@ class SummaryBuilder:
         if d.get("bounds"):
             self.bounds = Bounds(*d["bounds"])
         for agent_id, a in (d.get("agents_info") or {}).items():
-            self.agents[agent_id] = _Agent(a["radius"], tuple(a["goal"]), a["goal_tolerance"])
+            self.agents[agent_id] = _Agent(
+                a["radius"], tuple(a["goal"]), a["goal_tolerance"],
+                tuple(a["start"]) if a.get("start") else None,
+                float(a.get("v_max", RobotParams.v_max)))
 
     def _on_truth(self, m: dict) -> None:
         self.t = m["t"]
@@ -152,15 +159,30 @@ class SummaryBuilder:
             ag.latency_hist = s.get("latency_hist", ag.latency_hist)
 
     # ----------------------------------------------------------------- result
+    def lower_bounds(self) -> dict[str, float | None]:
+        """Each AGV's lower-bound travel time [s] (world_sim.lower_bound); None without a
+        floor plan in the log or where the goal cannot be reached at all."""
+        if self.bounds is None:
+            return {i: None for i in self.agents}
+        lb = LowerBound(self.obstacles, self.bounds)
+        out = {}
+        for i, ag in self.agents.items():
+            t = None if ag.start is None else lb.time_s(ag.start, ag.goal, ag.radius,
+                                                        ag.v_max, ag.tolerance)
+            out[i] = t if t is not None and math.isfinite(t) else None
+        return out
+
     def summary(self) -> dict:
         duration = self.meta.get("duration_s") or math.inf
         agents = {}
+        lbs = self.lower_bounds()
         for i, ag in sorted(self.agents.items()):
             reached = ag.arrived_t is not None and ag.arrived_t <= duration
             st = ag.stats
             agents[i] = {
                 "reached": reached,
                 "time_s": round(ag.arrived_t, 3) if ag.arrived_t is not None else None,
+                "lb_time_s": _r(lbs[i], 3),
                 "path_length_m": round(ag.path_length, 4),
                 "min_obstacle_clearance_m": _r(ag.min_clearance),
                 "min_wall_clearance_m": _r(ag.min_wall),
@@ -171,6 +193,9 @@ class SummaryBuilder:
             }
         all_reached = bool(agents) and all(a["reached"] for a in agents.values())
         times = [a["time_s"] for a in agents.values() if a["time_s"] is not None]
+        makespan = round(max(times), 3) if all_reached and times else None
+        known = [t for t in lbs.values() if t is not None]
+        makespan_lb = max(known) if known and len(known) == len(lbs) else None
         plan_ms = [x for ag in self.agents.values() for x in ag.plan_ms]
         misses = (self.end or {}).get("deadline_misses") or {}
         # every state delivery of the fleet in one distribution (the per-agent p99s above are
@@ -187,7 +212,11 @@ class SummaryBuilder:
             "sim_time_s": round((self.end or {}).get("t", self.t), 3),
             "collisions": [{k: c[k] for k in ("t", "a", "b")} for c in self.collisions],
             "min_separation_m": _r(self.min_sep),
-            "makespan_s": round(max(times), 3) if all_reached and times else None,
+            "makespan_s": makespan,
+            "makespan_lb_s": _r(makespan_lb, 3),
+            # makespan / its lower bound: 1.0 is the best any planner could do
+            "efficiency": (_r(makespan / makespan_lb, 3)
+                           if makespan is not None and makespan_lb else None),
             "agents": agents,
             "timing": {
                 "planner_ms_p50": _r(np.percentile(plan_ms, 50) if plan_ms else None, 3),

@@ -397,5 +397,6 @@ def start_detail(sc: Scenario, mode: str) -> dict:
         "agents_info": {a.id: {"radius": a.robot.radius, "goal": list(a.goal),
                                "start": list(a.start), "priority": a.priority,
                                "goal_tolerance": a.robot.goal_tolerance,
+                               "v_max": a.robot.v_max,
                                "kinds": dict(a.kinds)} for a in sc.agents},
     }

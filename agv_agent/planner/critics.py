@@ -29,6 +29,8 @@ class Candidates:
     dt: float
     relaxed: bool = False    # recovery mode: constraints may loosen
     aim: np.ndarray | None = None   # point the heading term aims at (default: ctx.goal)
+    guide: object | None = None     # the navigation function (path_heading), when there is one
+    turn_steps: np.ndarray | None = None   # (S,) periods each sample turns before going straight
 
 
 class Critic:
@@ -83,14 +85,36 @@ class HeadingCritic(Critic):
 
     name = "heading"
 
-    def __init__(self, scale: float, robot: RobotParams):
+    def __init__(self, scale: float, robot: RobotParams, distance: float = 0.0):
         super().__init__(scale)
-        self.capture = robot.goal_tolerance
+        # the AGV counts as arrived within half the tolerance (DwaPlanner.at_goal): a sample
+        # that passes that close to the goal has done all heading can ask of it
+        self.capture = 0.5 * robot.goal_tolerance
+        self.distance = distance
+
+    def judged_pose(self, cand) -> np.ndarray:
+        """(S, 3) where each sample is judged: `distance` of travel along its way (the
+        rollout, then straight on), so that fast and slow samples are compared at one place
+        ahead; the rollout's end without a distance."""
+        if self.distance <= 0.0 or cand.turn_steps is None:
+            return cand.traj[:, -1, :]
+        idx = np.arange(len(cand.v))
+        speed = np.maximum(np.abs(cand.v) * cand.dt, 1e-9)        # travel per period
+        k = np.minimum(np.ceil(self.distance / speed), cand.turn_steps).astype(int) - 1
+        pose = cand.traj[idx, k, :].copy()
+        run = np.maximum(self.distance - speed * (k + 1), 0.0)   # straight on past the turn
+        sign = np.where(cand.v < 0.0, -1.0, 1.0)
+        pose[:, 0] += sign * run * np.cos(pose[:, 2])
+        pose[:, 1] += sign * run * np.sin(pose[:, 2])
+        return pose
 
     def score(self, ctx, cand):
-        end = cand.traj[:, -1, :]
+        end = self.judged_pose(cand)
         aim = ctx.goal if cand.aim is None else cand.aim
         bearing = np.arctan2(aim[1] - end[:, 1], aim[0] - end[:, 0])
+        if cand.guide is not None:
+            along = cand.guide.path_heading(end[:, 0], end[:, 1])
+            bearing = np.where(np.isnan(along), bearing, along)
         gx, gy = float(ctx.goal[0]), float(ctx.goal[1])
         err = np.abs((bearing - end[:, 2] + np.pi) % (2.0 * np.pi) - np.pi)
         h = np.pi - err
@@ -194,8 +218,11 @@ class ObstacleCritic(Critic):
         if cand.relaxed:
             hit = self.per_step[:, :self.recovery_steps].min(axis=1) < self.limit
             return {"collision": hit}
-        return {"collision": self.clear < self.limit,
-                "admissible": ~admissible(cand.v, cand.w, self.dist, self.robot)}
+        # eq 11 alone: a sample may head for an obstacle it can still brake short of, after
+        # the one control period it acts for (the whole rollout clear of obstacles, as well,
+        # kept fast samples out of every bend and lane)
+        reach = np.maximum(self.dist - np.abs(cand.v) * cand.dt, 0.0)
+        return {"admissible": ~admissible(cand.v, cand.w, reach, self.robot)}
 
 
 class VelocityCritic(Critic):

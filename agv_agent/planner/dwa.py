@@ -32,16 +32,24 @@ class DwaCore:
         self.robot = robot
         self.critics = critics
 
+    def turn_steps(self, v: np.ndarray, dt: float) -> np.ndarray:
+        """Periods each sample holds its turn rate before it goes straight: turn_distance of
+        travel or turn_time, whichever is shorter (at least one period, at most the horizon)."""
+        t = np.minimum(self.p.turn_distance / np.maximum(np.abs(v), 1e-6), self.p.turn_time)
+        return np.clip(np.round(t / dt).astype(int), 1, self.p.horizon_steps)
+
     def window_time(self, ctx) -> float:
         return self.p.window_time if self.p.window_time > 0 else ctx.dt
 
     def evaluate(self, ctx: T.PlanContext, v_cap: float = math.inf, relaxed: bool = False,
-                 aim=None):
+                 aim=None, guide=None):
         """One evaluation. Returns (Plan, found) where found says a sample was admissible."""
         vd = dynamic_window(ctx.v, ctx.w, self.robot, self.window_time(ctx))
         v, w = sample_grid(vd, self.p.v_samples, self.p.w_samples, v_cap)
-        traj = rollout(np.asarray(ctx.pose, dtype=float), v, w, ctx.dt, self.p.horizon_steps)
-        cand = Candidates(v, w, traj, ctx.dt, relaxed, aim)
+        turns = self.turn_steps(v, ctx.dt)
+        traj = rollout(np.asarray(ctx.pose, dtype=float), v, w, ctx.dt, self.p.horizon_steps,
+                       turns)
+        cand = Candidates(v, w, traj, ctx.dt, relaxed, aim, guide, turns)
         for c in self.critics:
             c.prepare(ctx, cand)
         illegal = np.zeros(v.shape, dtype=bool)
@@ -103,19 +111,72 @@ class DwaPlanner:
         # other AGVs, the improved planner sets it (stopped_discs)
         self.nav_blocked = None
         self.last_aim = None            # the carrot of the last drive (None: the goal)
+        self.turning = False            # turning in place towards the path (turn_in_place)
+        self.arrived = False            # at its goal for good (at_goal)
         self.nav = NavigationFunction.from_params(params, robot.radius) \
             if params.heading_aim == "path" else None
 
+    def at_goal(self, ctx: T.PlanContext) -> bool:
+        """Arrival, and it is final: the AGV heads for the goal point itself and counts as
+        arrived within half the goal tolerance (or stopped within all of it); then it stays,
+        whatever odometry or coasting make of the last centimetres."""
+        d = goal_distance(ctx)
+        tol = self.robot.goal_tolerance
+        if d <= 0.5 * tol or (d <= tol and abs(ctx.v) < 0.05):
+            self.arrived = True
+        return self.arrived
+
     def approach_cap(self, ctx: T.PlanContext, goal) -> float:
-        """Speed cap that makes the AGV arrive instead of orbiting: v <= sqrt(2 a d), and near
-        the goal also v <= v_max cos(heading error) so it turns first, then drives in."""
+        """Speed cap that makes the AGV arrive instead of orbiting: v <= sqrt(2 a d), braking
+        to a stop on the goal point, and near the goal also v <= v_max cos(heading error) so
+        it turns first, then drives in."""
         dx, dy = goal[0] - ctx.pose[0], goal[1] - ctx.pose[1]
         d = math.hypot(dx, dy)
-        cap = math.sqrt(2.0 * self.p.goal_decel * max(d - 0.5 * self.robot.goal_tolerance, 0.0))
+        cap = math.sqrt(2.0 * self.p.goal_decel * d)
         if d < self.p.approach_radius:
             err = wrap_angle(math.atan2(dy, dx) - ctx.pose[2])
             cap = min(cap, self.robot.v_max * max(math.cos(err), 0.0))
         return cap
+
+    def path_error(self, ctx, aim, guide) -> float | None:
+        """Heading error [rad] to the path direction here (or to the aim point)."""
+        x, y, th = (float(a) for a in ctx.pose)
+        along = math.nan
+        if guide is not None:
+            along = float(guide.path_heading(np.array([x]), np.array([y]))[0])
+        if math.isnan(along):
+            target = ctx.goal if aim is None else aim
+            if math.hypot(target[0] - x, target[1] - y) < 1e-6:
+                return None
+            along = math.atan2(target[1] - y, target[0] - x)
+        return wrap_angle(along - th)
+
+    def turn_in_place(self, ctx, aim, guide) -> T.Plan | None:
+        """Facing far off the path, turn on the spot at the robot's rate (braking to stop on
+        the path's heading) before the DWA drives again. A DWA sample's heading is judged
+        after a constant turn rate, so from far off it only ever turns as fast as closes the
+        error over that time: 45 degrees took the AGV 7 s."""
+        err = self.path_error(ctx, aim, guide)
+        if err is None:
+            return None
+        if abs(ctx.v) > self.p.turn_in_place_speed:     # under way: the DWA curves onto it
+            self.turning = False
+            return None
+        start, until = math.radians(self.p.turn_in_place_deg), math.radians(self.p.turn_until_deg)
+        if abs(ctx.v) < 0.05:
+            start = min(start, math.radians(self.p.turn_at_rest_deg))   # nothing turns faster
+        if abs(err) < (until if self.turning else start) or self.p.turn_in_place_deg >= 180.0:
+            self.turning = False
+            return None
+        self.turning = True
+        vd = dynamic_window(ctx.v, ctx.w, self.robot, self.core.window_time(ctx))
+        rate = min(self.robot.w_max, math.sqrt(2.0 * self.robot.brake_w * 0.8 * abs(err)))
+        w = float(np.clip(math.copysign(rate, err), vd[2], vd[3]))
+        v = vd[0]
+        path = rollout(np.asarray(ctx.pose, dtype=float), np.array([v]), np.array([w]),
+                       ctx.dt, self.p.horizon_steps)[0]
+        return T.Plan(v=v, w=w, trajectory=path, vd=vd, n_samples=0, n_admissible=0,
+                      rejected={})
 
     def stop_plan(self, ctx, mode: str) -> T.Plan:
         vd = dynamic_window(ctx.v, ctx.w, self.robot, self.core.window_time(ctx))
@@ -139,12 +200,18 @@ class DwaPlanner:
         self.last_aim = aim             # for `agv-fleet trace`: where heading pointed
         if relaxed:
             cap = min(cap, self.p.recovery_speed)
-        plan, found = self.core.evaluate(ctx, cap, relaxed, aim)
+        guide = self.nav if aim is not None else None
+        turn = self.turn_in_place(ctx, aim, guide)
+        if turn is not None:
+            turn.mode = mode
+            return turn
+        plan, found = self.core.evaluate(ctx, cap, relaxed, aim, guide)
         if not found and not relaxed and self.blocked_s + ctx.dt >= self.p.recovery_after_s:
             # blocked for a while: relax now rather than brake once more
             self.recover_until = ctx.t + self.p.recovery_duration_s
             relaxed = True
-            plan, found = self.core.evaluate(ctx, min(cap, self.p.recovery_speed), True, aim)
+            plan, found = self.core.evaluate(ctx, min(cap, self.p.recovery_speed), True, aim,
+                                             guide)
         if found:
             self.blocked_s = 0.0
         else:
@@ -164,7 +231,7 @@ class BaselinePlanner(DwaPlanner):
         super().__init__(params, robot, classic_critics(params, robot))
 
     def plan(self, ctx: T.PlanContext) -> T.Plan:
-        if goal_distance(ctx) <= self.robot.goal_tolerance:
+        if self.at_goal(ctx):
             return self.stop_plan(ctx, T.ARRIVED)
         return self.drive(ctx, ctx.goal, math.inf, T.DRIVING)
 
@@ -193,14 +260,16 @@ class ImprovedPlanner(DwaPlanner):
         decision = self.rules.decide(ctx)
         if decision.hold:
             return self.stop_plan(ctx, decision.mode)
-        goal = ctx.goal if decision.goal is None else decision.goal
-        if decision.goal is None and goal_distance(ctx) <= self.robot.goal_tolerance:
+        if decision.goal is not None:       # making way takes it off its goal
+            self.arrived = False
+            return self.drive(ctx, decision.goal, decision.v_cap, decision.mode)
+        if self.at_goal(ctx):
             return self.stop_plan(ctx, T.ARRIVED)
-        return self.drive(ctx, goal, decision.v_cap, decision.mode)
+        return self.drive(ctx, ctx.goal, decision.v_cap, decision.mode)
 
 
 def classic_critics(params: PlannerParams, robot: RobotParams, extra_discs=None) -> list[Critic]:
-    return [HeadingCritic(params.heading_weight, robot),
+    return [HeadingCritic(params.heading_weight, robot, params.turn_distance),
             ObstacleCritic(params.dist_weight, robot, params.dist_cap, params.safety_margin,
                            params.recovery_horizon_steps, params.dist_mode,
                            extra_discs=extra_discs),

@@ -149,6 +149,8 @@ class NavigationFunction:
     def build(self, field: DistanceField, goal, whole: bool = False) -> None:
         """Drop the old grids; the first `carrot` builds the one it needs."""
         self.field, self.grids, self.downhill = field, {}, {}
+        self.directions: dict[float, tuple] = {}
+        self.guide_need = None                        # the grid the last carrot followed
         # The coarse grid only guides the window's border from afar: it is kept for
         # COARSE_REFRESHS refreshes of the (always fresh) window, for the same goal and discs
         key = (goal, self.blocked_key)
@@ -209,6 +211,101 @@ class NavigationFunction:
             nxt = (r + dr) * nx + (c + dc)
             self.downhill[need] = np.where(best < cost, nxt, -1).ravel()
         return self.downhill[need]
+
+    def _carrots(self, cells: np.ndarray, need: float) -> np.ndarray:
+        """carrot() for many start cells at once (flat indices on grid(need), each seen from
+        its centre): (M, 2) aim points, NaN where the cell has no way to the goal."""
+        cost = self.grid(need)
+        ny, nx = cost.shape
+        nxt = self.descent(need)
+        n = int(self.lookahead / self.res) + 2
+        chain = np.empty((len(cells), n + 1), np.int64)
+        chain[:, 0] = cells
+        for k in range(n):
+            step = nxt[chain[:, k]]
+            chain[:, k + 1] = np.where(step >= 0, step, chain[:, k])
+        rows, cols = np.divmod(chain, nx)
+        px = self.origin[0] + (cols + 0.5) * self.res
+        py = self.origin[1] + (rows + 0.5) * self.res
+        gx, gy = self.goal
+        at_goal = np.hypot(px - gx, py - gy) < self.res
+        px, py = np.where(at_goal, gx, px), np.where(at_goal, gy, py)
+        x0, y0 = px[:, :1], py[:, :1]
+        dist = np.hypot(px - x0, py - y0)
+        ok = dist <= self.lookahead
+        m = max(2, int(self.lookahead / 0.1) + 1)
+        s = np.linspace(0.0, 1.0, m)
+        sx = x0[..., None] + s * (px - x0)[..., None]
+        sy = y0[..., None] + s * (py - y0)[..., None]
+        # the sight line keeps what carrot() asks for, seen from the cell's centre
+        here = self.gap(self.field, x0[:, 0], y0[:, 0])
+        thr = np.maximum(self.radius, np.minimum(self.radius + self.sight_margin, here - 0.005))
+        along = np.minimum.accumulate(self.gap(self.field, px, py), axis=1)
+        thr = np.maximum(self.radius, np.minimum(thr[:, None], along - 0.005))
+        visible = ok & np.all(self.gap(self.field, sx, sy) > thr[..., None], axis=2)
+        visible[:, 0] = False
+        far = np.where(visible.any(axis=1), (n - np.argmax(visible[:, ::-1], axis=1)),
+                       np.minimum(1, n))
+        idx = np.arange(len(cells))
+        out = np.stack([px[idx, far], py[idx, far]], axis=1)
+        dead = ~np.isfinite(cost.ravel()[cells]) | (np.hypot(out[:, 0] - x0[:, 0],
+                                                             out[:, 1] - y0[:, 0]) < 1e-9)
+        out[dead] = np.nan
+        return out
+
+    def _aim_vectors(self, cells: np.ndarray, need: float) -> np.ndarray:
+        """Unit vectors from cell centres to their carrots on grid(need), cached per grid;
+        (0, 0) where there is none."""
+        cost = self.grid(need)
+        cache = self.directions.get(need)
+        if cache is None:
+            cache = self.directions[need] = (np.zeros((cost.size, 2)),
+                                             np.zeros(cost.size, bool))
+        vec, done = cache
+        todo = np.unique(cells[~done[cells]])
+        if len(todo):
+            aim = self._carrots(todo, need)
+            rows, cols = np.divmod(todo, cost.shape[1])
+            d = aim - np.stack([self.origin[0] + (cols + 0.5) * self.res,
+                                self.origin[1] + (rows + 0.5) * self.res], axis=1)
+            norm = np.hypot(d[:, 0], d[:, 1])
+            good = np.isfinite(norm) & (norm > 0)
+            vec[todo] = np.where(good[:, None], d / np.where(good, norm, 1.0)[:, None], 0.0)
+            done[todo] = True
+        return vec[cells]
+
+    def path_heading(self, x, y) -> np.ndarray:
+        """The direction [rad] from world points to where the path leads them (the carrot seen
+        from there), interpolated between cell centres; NaN where none is known (at the goal,
+        off the grid, cut off). Cells within nav_clearance of an obstacle, where the clearance
+        grid has no path, take the bare-radius grid's."""
+        x, y = np.asarray(x, float), np.asarray(y, float)
+        shape = np.broadcast(x, y).shape
+        if self.cost is None or self.guide_need is None:
+            return np.full(shape, np.nan)
+        x, y = np.broadcast_to(x, shape).ravel(), np.broadcast_to(y, shape).ravel()
+        ny, nx = self.cost.shape
+        u = (x - self.origin[0]) / self.res - 0.5
+        v = (y - self.origin[1]) / self.res - 0.5
+        c0, r0 = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
+        fu, fv = u - c0, v - r0
+        total = np.zeros((len(x), 2))
+        for dr, dc, wgt in ((0, 0, (1 - fu) * (1 - fv)), (0, 1, fu * (1 - fv)),
+                            (1, 0, (1 - fu) * fv), (1, 1, fu * fv)):
+            rr = np.clip(r0 + dr, 0, ny - 1)
+            cc = np.clip(c0 + dc, 0, nx - 1)
+            cells = rr * nx + cc
+            vec = self._aim_vectors(cells, self.guide_need)
+            if self.guide_need > self.radius:
+                weak = ~vec.any(axis=1)
+                if weak.any():
+                    vec[weak] = self._aim_vectors(cells[weak], self.radius)
+            total += wgt[:, None] * vec
+        inside = (u >= -0.5) & (u <= nx - 0.5) & (v >= -0.5) & (v <= ny - 0.5)
+        # where the corners disagree (a ridge of the cost-to-go, the goal): no direction
+        sure = inside & (np.hypot(total[:, 0], total[:, 1]) > 0.5)
+        out = np.where(sure, np.arctan2(total[:, 1], total[:, 0]), np.nan)
+        return out.reshape(shape)
 
     def dijkstra(self, field: DistanceField, goal, need: float) -> np.ndarray:
         r0, r1, c0, c1 = self.box
@@ -381,6 +478,7 @@ class NavigationFunction:
             return self.carrot(pose)
         if rc is None:
             return None
+        self.guide_need = need
         r, c = rc
         nx = cost.shape[1]
         nxt = self.descent(need)

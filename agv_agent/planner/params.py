@@ -27,6 +27,12 @@ class PlannerParams:
 
     # --- where heading aims ---------------------------------------------------------------------
     heading_aim: str = "path"        # "path": carrot on the map's shortest path; "goal": bearing
+    turn_distance: float = 1.0       # a sample turns at its w for this far, then goes straight [m]
+    turn_time: float = 1.5           #   ...or for this long if that comes first [s]
+    turn_in_place_deg: float = 35.0  # facing further off the path: turn on the spot first...
+    turn_until_deg: float = 10.0     #   ...until this close to its heading (180: never)...
+    turn_in_place_speed: float = 0.25  # ...when slower than this (faster, the DWA curves) [m/s]
+    turn_at_rest_deg: float = 15.0   # ...and from rest already beyond this
     nav_resolution: float = 0.1      # cost-to-go grid cell [m]
     nav_refresh_s: float = 2.0       # rebuild the cost-to-go at most this often for a new map [s]
     nav_lookahead: float = 3.0       # carrot distance along the path [m]
@@ -39,7 +45,7 @@ class PlannerParams:
     safety_margin: float = 0.05      # extra clearance kept from map obstacles [m]
 
     # --- goal approach -------------------------------------------------------------------------
-    goal_decel: float = 0.5          # cap v by sqrt(2 a d_goal) so the AGV stops at the goal [m/s^2]
+    goal_decel: float = 0.8          # cap v by sqrt(2 a d_goal) so the AGV stops at the goal [m/s^2]
     approach_radius: float = 1.0     # inside it, v is also scaled by cos(heading error) [m]
 
     # --- no admissible sample: brake, then recover ---------------------------------------------

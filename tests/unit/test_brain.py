@@ -62,7 +62,8 @@ def test_replan_every_2_plans_every_other_cycle_and_the_mpc_tracks_in_between(tm
     # the held plan is the last one from the next step on, and a state reports no plan time
     assert (held.plan.trajectory == outs[0].plan.trajectory[1:]).all()
     assert "plan_ms" in outs[0].state and "plan_ms" not in held.state
-    assert held.plan.mode == outs[0].plan.mode and held.v > 0.0
+    # (at rest facing 22 degrees off the path round the pillar, the plan turns on the spot)
+    assert held.plan.mode == outs[0].plan.mode and (held.v > 0.0 or abs(held.w) > 0.0)
 
 
 def test_plans_go_to_the_cycles_without_a_camera_frame(tmp_path):
