@@ -202,6 +202,8 @@ class AgentBrain:
         }
         if self.plan_age == 0:      # a plan was made this cycle (held cycles report none)
             state["plan_ms"] = plan_ms
+        if plan.rank is not None:   # making room for a higher AGV: acting with its precedence
+            state["acts_priority"], state["acts_for"] = int(plan.rank[0]), str(plan.rank[1])
         return StepOutput(float(u[0]), float(u[1]), state, plan, predicted,
                           {"plan_ms": plan_ms, "map_ms": map_ms, "cycle_ms": cycle_ms})
 
@@ -255,7 +257,7 @@ class AgentBrain:
         traj = last.trajectory[min(self.plan_age, len(last.trajectory) - 1):]
         vd = dynamic_window(ctx.v, ctx.w, self.robot, self.planner.core.window_time(ctx))
         return Plan(v=last.v, w=last.w, trajectory=traj, mode=last.mode, vd=vd,
-                    n_samples=0, n_admissible=last.n_admissible, rejected={})
+                    n_samples=0, n_admissible=last.n_admissible, rejected={}, rank=last.rank)
 
     def stats(self) -> dict:
         """Flat counters for the `stats` message."""

@@ -113,7 +113,9 @@ def to_neighbour(m: dict, now: float, stopped: bool = False,
             id=m["id"], pose=tuple(m["pose"]), v=0.0, w=0.0, vd=(0.0, 0.0, 0.0, 0.0),
             radius=m["radius"] + v * v / (2.0 * brake),
             priority=m["priority"], mode="stopped", goal=tuple(m["goal"]), age_s=0.0)
+    rank = (m["acts_priority"], m["acts_for"]) if "acts_for" in m and "acts_priority" in m \
+        else None
     return NeighbourState(
         id=m["id"], pose=tuple(m["pose"]), v=m["v"], w=m["w"], vd=tuple(m["vd"]),
         radius=m["radius"], priority=m["priority"], mode=m["mode"], goal=tuple(m["goal"]),
-        age_s=max(0.0, now - m["t"]))
+        age_s=max(0.0, now - m["t"]), rank=rank)

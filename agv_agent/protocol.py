@@ -184,6 +184,10 @@ SCHEMAS: dict[str, dict[str, F]] = {
         "mode": F("str", choices=MODES),
         "goal": F("floats", n=2, lo=-_BIG, hi=_BIG),
         "plan_ms": F("float", required=False, lo=0.0, hi=1e6),
+        # making room for a higher AGV, this one acts with that AGV's precedence (priority
+        # inheritance): those in its way make room for it in turn
+        "acts_for": F("str", required=False, max_len=_MAX_ID_LEN),
+        "acts_priority": F("int", required=False, lo=-2**31, hi=2**31),
         "stamp_ns": F("int", required=False, lo=0, hi=2**63),   # wall clock at publish
         # published before the run starts, to open routes to every peer; never planned with
         "hello": F("bool", required=False),

@@ -50,6 +50,10 @@ class Critic:
     def illegal(self, ctx: PlanContext, cand: Candidates) -> dict[str, np.ndarray]:
         return {}
 
+    def brake_preference(self, ctx: PlanContext, cand: Candidates) -> np.ndarray | None:
+        """When no sample is legal, which way to turn while braking (larger is better)."""
+        return None
+
 
 def field_lookup(field, x, y):
     """Bilinear DistanceField.distance_at for arrays of any shape; outside the grid -> 0.
@@ -144,8 +148,10 @@ class ObstacleCritic(Critic):
 
     def __init__(self, scale: float, robot: RobotParams, cap: float, margin: float,
                  recovery_steps: int, mode: str = "arc", arc_step: float = 0.1,
-                 extra_discs=None):
+                 extra_discs=None, brake_share: float = 1.0, reaction_s: float = 0.0):
         super().__init__(scale)
+        self.brake_share = brake_share
+        self.reaction_s = reaction_s
         # extra_discs(ctx) -> (N, 3) [x, y, radius]: more obstacles on the arcs (the improved
         # planner passes the AGVs its camera would see within r_s); None for the classic DWA
         self.extra_discs = extra_discs
@@ -214,15 +220,19 @@ class ObstacleCritic(Critic):
     def score(self, ctx, cand):
         return self.dist
 
+    def brake_preference(self, ctx, cand):
+        return self.dist
+
     def illegal(self, ctx, cand):
         if cand.relaxed:
             hit = self.per_step[:, :self.recovery_steps].min(axis=1) < self.limit
             return {"collision": hit}
-        # eq 11 alone: a sample may head for an obstacle it can still brake short of, after
-        # the one control period it acts for (the whole rollout clear of obstacles, as well,
-        # kept fast samples out of every bend and lane)
-        reach = np.maximum(self.dist - np.abs(cand.v) * cand.dt, 0.0)
-        return {"admissible": ~admissible(cand.v, cand.w, reach, self.robot)}
+        # eq 11 alone: a sample may head for an obstacle it can still brake short of (the
+        # whole rollout clear of obstacles, as well, kept fast samples out of every bend and
+        # lane). The command acts for a period and the next plan's way bends a little
+        # differently: the bound keeps a reaction time and a share of the braking in hand.
+        return {"admissible": ~admissible(cand.v, cand.w, self.dist, self.robot,
+                                          self.brake_share, self.reaction_s)}
 
 
 class VelocityCritic(Critic):

@@ -9,7 +9,7 @@ import numpy as np
 
 from agv_agent.planner import types as T
 from agv_agent.planner.critics import (Candidates, Critic, HeadingCritic, ObstacleCritic,
-                                       VelocityCritic)
+                                       VelocityCritic, field_lookup)
 from agv_agent.planner.multi_agv import HideCritic, ReachRegionCritic
 from agv_agent.planner.navigation import NavigationFunction
 from agv_agent.planner.params import PlannerParams
@@ -78,7 +78,7 @@ class DwaCore:
             i = int(np.argmax(np.where(ok, total, -np.inf)))
             cmd_v, cmd_w, path = float(v[i]), float(w[i]), traj[i]
         else:
-            cmd_v, cmd_w = self.brake(ctx, vd, ctx.goal if aim is None else aim)
+            cmd_v, cmd_w = self.brake(ctx, vd, ctx.goal if aim is None else aim, v, w, cand)
             path = rollout(np.asarray(ctx.pose, dtype=float), np.array([cmd_v]),
                            np.array([cmd_w]), ctx.dt, self.p.horizon_steps)[0]
         plan = T.Plan(v=cmd_v, w=cmd_w, trajectory=path, vd=vd, n_samples=int(v.size),
@@ -86,11 +86,21 @@ class DwaCore:
                       samples=np.stack([v, w], axis=1) if raw is not None else None)
         return plan, found
 
-    def brake(self, ctx, vd, aim):
-        """No admissible sample: decelerate as hard as eq 10 allows; once (nearly) stopped,
-        turn in place towards the goal (a pure rotation never moves the footprint)."""
+    def brake(self, ctx, vd, aim, v=None, w=None, cand=None):
+        """No admissible sample: decelerate as hard as eq 10 allows, turning to where the way
+        is freest (the critics' `brake_preference`); once (nearly) stopped, turn in place
+        towards the goal (a pure rotation never moves the footprint)."""
         v_lo, _, w_lo, w_hi = vd
         if v_lo > 0.05:
+            pref = None
+            if cand is not None:
+                for c in self.critics:
+                    p = c.brake_preference(ctx, cand)
+                    if p is not None:
+                        pref = p if pref is None else pref + p
+            if pref is not None:
+                floor = np.flatnonzero(np.isclose(v, v.min()))
+                return float(v[floor[0]]), float(w[floor[np.argmax(pref[floor])]])
             return v_lo, float(np.clip(0.0, w_lo, w_hi))
         err = wrap_angle(math.atan2(aim[1] - ctx.pose[1], aim[0] - ctx.pose[0])
                          - ctx.pose[2])
@@ -108,7 +118,7 @@ class DwaPlanner:
         self.recover_until = -math.inf  # sim time until which constraints are relaxed
         self.stalls = 0                 # cycles without a sample (for the report)
         # ctx -> (K, 3) discs the navigation path keeps out of; the classic DWA knows no
-        # other AGVs, the improved planner sets it (stopped_discs)
+        # other AGVs, the improved planner sets it (standing_discs)
         self.nav_blocked = None
         self.last_aim = None            # the carrot of the last drive (None: the goal)
         self.turning = False            # turning in place towards the path (turn_in_place)
@@ -151,13 +161,29 @@ class DwaPlanner:
             along = math.atan2(target[1] - y, target[0] - x)
         return wrap_angle(along - th)
 
+    def way_free(self, ctx, heading: float, length: float = 0.6) -> bool:
+        """Is the way `length` straight ahead along `heading` clear of map obstacles and of
+        the neighbours' bodies (with the safety margin)? Turning on the spot to face a
+        blocked way only made AGVs in a jam swing to and fro."""
+        s = np.linspace(0.1, length, 6)
+        x = ctx.pose[0] + s * math.cos(heading)
+        y = ctx.pose[1] + s * math.sin(heading)
+        need = self.robot.radius + self.p.safety_margin
+        if np.any(field_lookup(ctx.field, x, y) < need):
+            return False
+        for nb in ctx.neighbours:
+            if np.any(np.hypot(x - nb.pose[0], y - nb.pose[1]) < need + nb.radius):
+                return False
+        return True
+
     def turn_in_place(self, ctx, aim, guide) -> T.Plan | None:
         """Facing far off the path, turn on the spot at the robot's rate (braking to stop on
         the path's heading) before the DWA drives again. A DWA sample's heading is judged
         after a constant turn rate, so from far off it only ever turns as fast as closes the
         error over that time: 45 degrees took the AGV 7 s."""
         err = self.path_error(ctx, aim, guide)
-        if err is None:
+        if err is None or not self.way_free(ctx, ctx.pose[2] + err):
+            self.turning = False
             return None
         if abs(ctx.v) > self.p.turn_in_place_speed:     # under way: the DWA curves onto it
             self.turning = False
@@ -247,32 +273,39 @@ class ImprovedPlanner(DwaPlanner):
             HideCritic(params.hide_weight, params.hide_time, params.hide_constant,
                        params.hide_predict_neighbours),
             ReachRegionCritic(robot, params.reach_time, params.agv_margin, params.stale_after_s,
-                              params.yield_margin, params.stale_forget_s),
+                              params.yield_margin, params.stale_forget_s,
+                              params.prioritised_regions, params.brake_share),
         ]
         super().__init__(params, robot, critics)
         self.rules = PriorityRules(params, robot)
-        self.nav_blocked = stopped_discs
+        self.nav_blocked = standing_discs
 
     def plan(self, ctx: T.PlanContext) -> T.Plan:
         heard = heard_recently(ctx.neighbours, self.p.stale_forget_s)
         if len(heard) != len(ctx.neighbours):
             ctx = dataclasses.replace(ctx, neighbours=heard)
         decision = self.rules.decide(ctx)
+        if decision.rank is not None:       # making room: it acts with the other's precedence
+            ctx = dataclasses.replace(ctx, rank=decision.rank)
         if decision.hold:
-            return self.stop_plan(ctx, decision.mode)
-        if decision.goal is not None:       # making way takes it off its goal
+            plan = self.stop_plan(ctx, decision.mode)
+        elif decision.goal is not None:     # making way takes it off its goal
             self.arrived = False
-            return self.drive(ctx, decision.goal, decision.v_cap, decision.mode)
-        if self.at_goal(ctx):
-            return self.stop_plan(ctx, T.ARRIVED)
-        return self.drive(ctx, ctx.goal, decision.v_cap, decision.mode)
+            plan = self.drive(ctx, decision.goal, decision.v_cap, decision.mode)
+        elif self.at_goal(ctx):
+            plan = self.stop_plan(ctx, T.ARRIVED)
+        else:
+            plan = self.drive(ctx, ctx.goal, decision.v_cap, decision.mode)
+        plan.rank = decision.rank
+        return plan
 
 
 def classic_critics(params: PlannerParams, robot: RobotParams, extra_discs=None) -> list[Critic]:
     return [HeadingCritic(params.heading_weight, robot, params.turn_distance),
             ObstacleCritic(params.dist_weight, robot, params.dist_cap, params.safety_margin,
                            params.recovery_horizon_steps, params.dist_mode,
-                           extra_discs=extra_discs),
+                           extra_discs=extra_discs, brake_share=params.brake_share,
+                           reaction_s=params.brake_reaction_s),
             VelocityCritic(params.velocity_weight)]
 
 
@@ -299,10 +332,15 @@ def sensed_agv_discs(ctx: T.PlanContext) -> np.ndarray:
         nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1]) <= ctx.sense_range)
 
 
-def stopped_discs(ctx: T.PlanContext) -> np.ndarray:
-    """Neighbours stopped for good (a vanished process's AGV, a collided one) as discs: the
-    navigation path goes round them as round map obstacles."""
-    return discs(nb for nb in ctx.neighbours if nb.mode == T.STOPPED)
+def standing_discs(ctx: T.PlanContext, standing_speed: float = 0.05) -> np.ndarray:
+    """Neighbours the path should go round, as discs: those stopped for good (a vanished
+    process's AGV, braked by the world; a collided one) or arrived, and those standing still
+    within r_s. The map never shows AGVs (the camera mapper masks them, a prior map never had
+    them), so the path ran straight through an AGV parked in the way and the heading term
+    held the planner against it."""
+    return discs(nb for nb in ctx.neighbours if nb.mode in (T.STOPPED, T.ARRIVED) or (
+        abs(nb.v) < standing_speed and math.hypot(nb.pose[0] - ctx.pose[0],
+                                                  nb.pose[1] - ctx.pose[1]) <= ctx.sense_range))
 
 
 def goal_distance(ctx: T.PlanContext) -> float:

@@ -14,20 +14,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from agv_agent.planner.critics import Candidates, Critic
-from agv_agent.planner.priority import PASSIVE, goes_first
+from agv_agent.planner.priority import PASSIVE, ahead_of
 from agv_agent.planner.types import NeighbourState, PlanContext
 from agv_agent.robot import RobotParams
 
 
-def hide_value(pose, v, w, t, others):
+def hide_value(pose, v, w, t, others, heading=None):
     """Eq 17 per sample: sum over neighbours of the distance from the point the AGV reaches
-    after time t on a straight line (length v t along the sample's chord heading theta + w t / 2)
-    to each neighbour position. With w = 0 and the current v this is the paper's literal
+    after time t on a straight line (length v t along the sample's heading) to each neighbour
+    position. The heading is the sample's `heading` (S,) when given, else its chord heading
+    theta + w t / 2. With w = 0 and the current v this is the paper's literal
     sqrt(d^2 + (v t)^2 - 2 d v t cos|theta - theta_s|) (law of cosines).
 
-    pose (3,), v, w (S,), others (N, 2) positions. Returns (S,).
+    pose (3,), v (S,) or scalar, w (S,), others (N, 2) positions. Returns (S,).
     """
-    th = pose[2] + 0.5 * np.asarray(w) * t
+    th = pose[2] + 0.5 * np.asarray(w) * t if heading is None else np.asarray(heading)
     px = pose[0] + np.asarray(v) * t * np.cos(th)
     py = pose[1] + np.asarray(v) * t * np.sin(th)
     total = np.zeros(np.shape(px))
@@ -54,6 +55,15 @@ class ReachRegion:
     w_lo: float
     w_hi: float
     disc: bool = False
+    brake: float = 0.0      # > 0: the region of the neighbour braking at this rate [m/s^2]
+
+    @classmethod
+    def braking(cls, nb: NeighbourState, brake: float):
+        """Where a neighbour can be while it brakes from its speed now, turning within its
+        V_d: what a higher-priority AGV keeps clear of (the lower one keeps clear of it)."""
+        _, _, w_lo, w_hi = nb.vd
+        return cls(nb.pose[0], nb.pose[1], nb.pose[2], abs(nb.v), min(w_lo, nb.w),
+                   max(w_hi, nb.w), disc=nb.v < 0.0, brake=brake)
 
     @classmethod
     def from_neighbour(cls, nb: NeighbourState, stale_after_s: float, v_max: float):
@@ -73,7 +83,12 @@ class ReachRegion:
         half = 0.5 * (a_hi - a_lo)
         if self.disc:
             half = np.full_like(tau, np.pi)
-        return 0.5 * (a_lo + a_hi), np.minimum(half, np.pi), self.v_reach * tau
+        radius = self.v_reach * tau
+        if self.brake > 0.0:
+            stop = self.v_reach / self.brake
+            radius = np.where(tau < stop, radius - 0.5 * self.brake * tau * tau,
+                              0.5 * self.v_reach * stop)
+        return 0.5 * (a_lo + a_hi), np.minimum(half, np.pi), radius
 
     def triangle_at(self, tau: float) -> np.ndarray:
         """The paper's triangle at time tau: apex plus two vertices on the sector's edges pushed
@@ -115,8 +130,10 @@ class HideCritic(Critic):
 
     name = "hide"
 
-    def __init__(self, scale: float, t: float, constant: float, predict: bool):
+    def __init__(self, scale: float, t: float, constant: float, predict: bool,
+                 min_speed: float = 0.3):
         super().__init__(scale)
+        self.min_speed = min_speed     # at rest the line still points somewhere [m/s]
         self.t = t
         self.constant = constant
         self.predict = predict
@@ -134,7 +151,14 @@ class HideCritic(Critic):
             pts.append((x, y))
         if not pts:
             return np.full(cand.v.shape, self.constant)
-        return hide_value(ctx.pose, cand.v, cand.w, self.t, pts)
+        # The line's length is the current speed's, as in the paper (v_c): judged with each
+        # sample's own speed, hide paid every AGV to slow down whenever another came towards
+        # it. Each sample's heading (after its turn) is what tells samples apart.
+        heading = None
+        if cand.turn_steps is not None:
+            heading = cand.traj[np.arange(len(cand.v)), cand.turn_steps - 1, 2]
+        length_v = max(abs(ctx.v), self.min_speed)
+        return hide_value(ctx.pose, length_v, cand.w, self.t, pts, heading)
 
 
 class ReachRegionCritic(Critic):
@@ -153,8 +177,11 @@ class ReachRegionCritic(Critic):
 
     def __init__(self, robot: RobotParams, reach_time: float, margin: float,
                  stale_after_s: float, yield_margin: float = 0.0,
-                 stale_forget_s: float = 3.0):
+                 stale_forget_s: float = 3.0, prioritised: bool = True,
+                 brake_share: float = 0.75):
         super().__init__(0.0)
+        self.prioritised = prioritised
+        self.brake_share = brake_share
         self.robot = robot
         self.reach_time = reach_time
         self.margin = margin
@@ -181,9 +208,13 @@ class ReachRegionCritic(Critic):
             if age > self.stale_forget_s or d_s > ctx.sense_range + region.v_reach * age:
                 continue
             need = self.robot.radius + nb.radius + self.margin
-            if nb.mode not in PASSIVE and goes_first(nb.priority, nb.id, ctx.priority,
-                                                     ctx.agent_id):
+            if nb.mode not in PASSIVE and ahead_of(nb.precedence, ctx.precedence):
                 need += self.yield_margin     # give way: keep farther from those who go first
+            elif self.prioritised and age <= self.stale_after_s:
+                # it gives way to us and keeps out of our reachable region (this constraint,
+                # on its side): we need keep clear only of where it is while it brakes. Both
+                # keeping clear of all the other can do froze clusters in the open.
+                region = ReachRegion.braking(nb, self.robot.brake_v * self.brake_share)
             if cand.relaxed:
                 # recovering: the neighbour as it moves now (no acceleration), both footprints
                 # plus the margin; it is the sampled region that relaxes, never the margin

@@ -129,7 +129,8 @@ class NavigationFunction:
         that nears the window's edge rebuilds it round itself at once)."""
         goal = (float(goal[0]), float(goal[1]))
         blocked = np.asarray(blocked if blocked is not None else (), float).reshape(-1, 3)
-        blocked_key = tuple(np.round(blocked, 2).ravel().tolist())
+        # to 5 cm: an AGV standing still drifts by millimetres, and every change rebuilds
+        blocked_key = tuple(np.round(blocked * 20.0).ravel().tolist())
         same_goal = self.goal is not None and math.hypot(goal[0] - self.goal[0],
                                                          goal[1] - self.goal[1]) < 1e-6
         self.pose = None if pose is None else (float(pose[0]), float(pose[1]))

@@ -43,6 +43,8 @@ class PlannerParams:
 
     # --- obstacles ----------------------------------------------------------------------------
     safety_margin: float = 0.05      # extra clearance kept from map obstacles [m]
+    brake_share: float = 0.75        # eq 11 counts on this share of the braking deceleration...
+    brake_reaction_s: float = 0.2    # ...after driving on for this long [s]
 
     # --- goal approach -------------------------------------------------------------------------
     goal_decel: float = 0.8          # cap v by sqrt(2 a d_goal) so the AGV stops at the goal [m/s^2]
@@ -60,6 +62,8 @@ class PlannerParams:
     stale_after_s: float = 0.5       # older neighbour info -> full-disc region at max speed [s]
     stale_forget_s: float = 3.0      # older neighbour info gives no hard region any more [s]
     yield_margin: float = 0.15       # extra gap a lower-priority AGV keeps to a higher one [m]
+    prioritised_regions: bool = True # keep clear of a lower AGV's braking region only (it keeps
+                                     #   clear of our whole reachable one); False: both whole
 
     # --- priority rules (improved planner) -----------------------------------------------------
     crossing_lookahead: float = 3.0  # both AGVs within this path distance of the crossing [m]

@@ -36,6 +36,11 @@ def goes_first(prio_a: int, id_a: str, prio_b: int, id_b: str) -> bool:
     return prio_a > prio_b or (prio_a == prio_b and id_a < id_b)
 
 
+def ahead_of(a: tuple[int, str], b: tuple[int, str]) -> bool:
+    """goes_first on (priority, id) precedences; an AGV never goes first over itself."""
+    return a != b and goes_first(a[0], a[1], b[0], b[1])
+
+
 def half_width(field: DistanceField, pts: np.ndarray, normal, reach: float = 1.5) -> np.ndarray:
     """Largest obstacle clearance on the free cross-section through each point (M, 2) along
     `normal`: about half the local corridor width; 0 where the point itself is occupied."""
@@ -67,6 +72,7 @@ class Decision:
     v_cap: float = math.inf
     goal: np.ndarray | None = None
     hold: bool = False            # stand still (waiting at the retreat spot)
+    rank: tuple[int, str] | None = None   # the precedence of the AGV it makes room for
 
 
 @dataclass
@@ -75,6 +81,7 @@ class MakeWay:
     target: np.ndarray            # a free spot beside its lane
     since: float
     waiting: bool = False
+    rank: tuple[int, str] | None = None   # its precedence: ours while we make room
 
 
 @dataclass
@@ -84,6 +91,7 @@ class Retreat:
     away: np.ndarray              # unit vector pointing from the other AGV to us at the start
     since: float
     waiting: bool = False
+    rank: tuple[int, str] | None = None   # its precedence: ours while we make room
 
 
 class PriorityRules:
@@ -103,7 +111,7 @@ class PriorityRules:
         for nb in ctx.neighbours:
             if nb.mode in PASSIVE or self.cooldown.get(nb.id, -math.inf) > ctx.t:
                 continue
-            if not goes_first(nb.priority, nb.id, ctx.priority, ctx.agent_id):
+            if not ahead_of(nb.precedence, ctx.precedence):
                 continue
             if math.hypot(nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1]) > ctx.comm_range:
                 continue
@@ -124,6 +132,14 @@ class PriorityRules:
             return False
         hw = half_width(ctx.field, pts, (-u[1], u[0]))
         return bool(np.any(hw < self.robot.radius + nb.radius + self.p.pass_margin))
+
+    def no_room_beside(self, ctx, point, heading: float, nb) -> bool:
+        """Is the free cross-section through `point`, across `heading`, too narrow for this
+        AGV and nb side by side? Where it is wide enough they pass each other; the rules are
+        for the places where they cannot (the paper's "terrain limits" the avoidance)."""
+        normal = (-math.sin(heading), math.cos(heading))
+        hw = half_width(ctx.field, np.asarray(point, dtype=float)[None, :2], normal)[0]
+        return bool(hw < self.robot.radius + nb.radius + self.p.pass_margin)
 
     def is_head_on(self, ctx, nb) -> bool:
         d = math.hypot(nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1])
@@ -181,7 +197,7 @@ class PriorityRules:
         for nb in self.higher(ctx):
             if self.is_head_on(ctx, nb):
                 target, away = self.retreat_target(ctx, nb)
-                self.retreat = Retreat(nb.id, target, away, ctx.t)
+                self.retreat = Retreat(nb.id, target, away, ctx.t, rank=nb.precedence)
                 dec = self.continue_retreat(ctx)
                 if dec is not None:
                     return dec
@@ -192,7 +208,7 @@ class PriorityRules:
             if nb.v < self.p.make_way_speed and self.in_lane(ctx, nb):
                 target = self.aside_target(ctx, nb)
                 if target is not None:
-                    self.make_way = MakeWay(nb.id, target, ctx.t)
+                    self.make_way = MakeWay(nb.id, target, ctx.t, rank=nb.precedence)
                     dec = self.continue_make_way(ctx)
                     if dec is not None:
                         return dec
@@ -304,7 +320,7 @@ class PriorityRules:
             self.retreat = None
             return None
         if r.target is None:
-            return Decision(mode=T.YIELDING, v_cap=0.0, hold=abs(ctx.v) < 0.05)
+            return Decision(mode=T.YIELDING, v_cap=0.0, hold=abs(ctx.v) < 0.05, rank=r.rank)
         return self._drive_out(ctx, r)
 
     def _drive_out(self, ctx, move) -> Decision:
@@ -314,11 +330,11 @@ class PriorityRules:
         if move.waiting or d <= self.robot.goal_tolerance:
             move.waiting = True
             return Decision(mode=T.YIELDING, v_cap=0.0, goal=move.target,
-                            hold=abs(ctx.v) < 0.05)
+                            hold=abs(ctx.v) < 0.05, rank=move.rank)
         err = wrap_angle(math.atan2(move.target[1] - ctx.pose[1], move.target[0] - ctx.pose[0])
                          - ctx.pose[2])
         return Decision(mode=T.RETREATING, v_cap=self.robot.v_max * max(math.cos(err), 0.0),
-                        goal=move.target)
+                        goal=move.target, rank=move.rank)
 
     def crossing(self, ctx) -> Decision:
         """Rule (a): slow down to stop before the crossing point of a higher AGV's way."""
@@ -347,6 +363,13 @@ class PriorityRules:
             x = p + s_i * u
             if field_lookup(ctx.field, x[0:1], x[1:2])[0] <= self.robot.radius:
                 continue               # the rays cross inside an obstacle: no shared crossing
+            # the arms leading in, a little before the crossing (the junction itself is its
+            # widest spot): on open ground V_d and hide pass them, and nobody waits
+            back = min(0.6, 0.5 * s_i)
+            back_j = min(0.6, 0.5 * max(s_j, 0.0))
+            if not (self.no_room_beside(ctx, x - back * u, th, nb)
+                    or self.no_room_beside(ctx, x - back_j * uj, nb.pose[2], nb)):
+                continue
             since = self.yield_since.setdefault(nb.id, ctx.t)
             if ctx.t - since > self.p.yield_timeout_s:
                 self.cooldown[nb.id] = ctx.t + self.p.priority_cooldown_s

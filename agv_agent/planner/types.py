@@ -27,6 +27,13 @@ class NeighbourState:
     mode: str
     goal: tuple[float, float]
     age_s: float = 0.0                        # how old this information is now [s]
+    rank: tuple[int, str] | None = None       # (priority, id) it gives way with, when it acts
+                                              #   for a higher AGV it makes room for
+
+    @property
+    def precedence(self) -> tuple[int, str]:
+        """(priority, id) this AGV acts with now: its own, or the AGV's it makes room for."""
+        return self.rank if self.rank is not None else (self.priority, self.id)
 
 
 @dataclass
@@ -42,10 +49,15 @@ class PlanContext:
     dt: float = 0.1                           # control period [s]
     agent_id: str = ""
     priority: int = 0
+    rank: tuple[int, str] | None = None       # this AGV's inherited (priority, id), if any
     neighbours: list[NeighbourState] = field(default_factory=list)
     comm_range: float = 6.0                   # r_c [m]
     sense_range: float = 2.5                  # r_s [m] (the camera range)
     want_scores: bool = False                 # fill Plan.scores (for the `plan` topic)
+
+    @property
+    def precedence(self) -> tuple[int, str]:
+        return self.rank if self.rank is not None else (self.priority, self.agent_id)
 
 
 @dataclass
@@ -60,3 +72,4 @@ class Plan:
     rejected: dict[str, int] = field(default_factory=dict)   # constraint name -> samples cut
     scores: dict[str, np.ndarray] | None = None              # critic name -> raw per sample
     samples: np.ndarray | None = None                        # (S, 2) (v, w), with scores
+    rank: tuple[int, str] | None = None       # the (priority, id) it acts with, when inherited

@@ -33,12 +33,14 @@ def sample_grid(vd, n_v: int, n_w: int, v_cap: float = np.inf):
     return vv.ravel(), ww.ravel()
 
 
-def admissible(v, w, dist, robot: RobotParams):
+def admissible(v, w, dist, robot: RobotParams, brake_share: float = 1.0,
+               reaction_s: float = 0.0):
     """Eq 11: (v, w) may be kept only if the AGV can still brake within the distance `dist`.
 
-    v, w, dist: (S,) arrays; dist is the trajectory's clearance to obstacles [m]. Returns a bool
-    mask of admissible samples (V_a).
+    v, w, dist: (S,) arrays; dist is the free length along the sample's way [m]. The AGV first
+    drives on for `reaction_s` (the period the command acts for), and the braking counts on
+    `brake_share` of the braking deceleration. Returns a bool mask of admissible samples (V_a).
     """
-    d = np.maximum(dist, 0.0)
-    return (np.abs(v) <= np.sqrt(2.0 * d * robot.brake_v)) & \
-        (np.abs(w) <= np.sqrt(2.0 * d * robot.brake_w))
+    d = np.maximum(np.asarray(dist) - np.abs(v) * reaction_s, 0.0)
+    return (np.abs(v) <= np.sqrt(2.0 * d * robot.brake_v * brake_share)) & \
+        (np.abs(w) <= np.sqrt(2.0 * d * robot.brake_w * brake_share))

@@ -124,7 +124,11 @@ def test_hide_is_constant_H_without_agvs_in_comm_range():
     cand = Candidates(np.array([0.1, 0.5]), np.array([0.0, 0.3]), np.zeros((2, 3, 3)), 0.1)
     assert crit.score(ctx, cand).tolist() == [10.0, 10.0]
     ctx.neighbours = [neighbour((4.0, 0.0, 0.0))]
-    assert crit.score(ctx, cand)[0] == pytest.approx(4.0 - 0.2)
+    # the line is as long as the current speed makes it (at least min_speed), not the
+    # sample's: samples that differ only in speed score alike, so hide never pays to slow down
+    assert crit.score(ctx, cand)[0] == pytest.approx(4.0 - 0.3 * 2.0)
+    slow_fast = Candidates(np.array([0.1, 0.7]), np.array([0.0, 0.0]), np.zeros((2, 3, 3)), 0.1)
+    assert crit.score(ctx, slow_fast)[0] == pytest.approx(crit.score(ctx, slow_fast)[1])
 
 
 # ---------------------------------------------------------------- reachable region
@@ -155,16 +159,32 @@ def inside_triangle(p, tri):
 
 
 def test_samples_entering_the_region_are_discarded():
-    # the other AGV comes straight at us 1.6 m ahead: driving on fast is illegal
+    # a higher AGV comes straight at us 1.6 m ahead: driving on fast is illegal
     planner = make_planner("improved")
-    ctx = ctx_at([0, 0, 0], v=0.5, goal=(8, 0), agent_id="a", priority=5,
-                 neighbours=[neighbour((1.6, 0.0, math.pi), v=0.5, prio=1)], want_scores=True)
+    ctx = ctx_at([0, 0, 0], v=0.5, goal=(8, 0), agent_id="a", priority=1,
+                 neighbours=[neighbour((1.6, 0.0, math.pi), v=0.5, prio=5)], want_scores=True)
     plan = planner.plan(ctx)
     assert plan.rejected["agv_reach"] > 0 and plan.n_admissible > 0
     region = ReachRegion.from_neighbour(ctx.neighbours[0], 0.5, ROBOT.v_max)
     tau = 0.1 * np.arange(1, 11) + 0.1
     d = region.distance(plan.trajectory[None, :10, 0], plan.trajectory[None, :10, 1], tau)
     assert d.min() >= 2 * ROBOT.radius + PlannerParams().agv_margin - 1e-9
+
+
+def test_the_higher_agv_keeps_clear_of_where_a_lower_one_can_brake_to():
+    """Prioritised regions: the lower AGV keeps out of the higher one's whole reachable
+    region; the higher one only out of where the lower one is while it brakes."""
+    nb = neighbour((1.6, 0.0, math.pi), v=0.5, prio=1)
+    full = ReachRegion.from_neighbour(nb, 0.5, ROBOT.v_max)
+    braking = ReachRegion.braking(nb, ROBOT.brake_v)
+    tau = np.array([0.2, 0.5, 1.0, 2.0])
+    r_full, r_brake = full.shape_at(tau)[2], braking.shape_at(tau)[2]
+    assert np.all(r_brake <= r_full)
+    assert r_brake[-1] == pytest.approx(0.5 ** 2 / (2 * ROBOT.brake_v))   # stopped by then
+    plan = make_planner("improved").plan(ctx_at([0, 0, 0], v=0.5, goal=(8, 0), agent_id="a",
+                                                priority=5, neighbours=[nb]))
+    gap = np.hypot(plan.trajectory[:10, 0] - 1.6, plan.trajectory[:10, 1]).min()
+    assert gap >= 2 * ROBOT.radius + PlannerParams().agv_margin - 1e-9
 
 
 def test_stale_information_grows_the_region():
@@ -186,14 +206,20 @@ def test_priority_order_is_total_and_deterministic():
     assert goes_first(1, "agv1", 1, "agv2") and not goes_first(1, "agv2", 1, "agv1")
 
 
+def narrow_crossroad():
+    """Two 0.8 m lanes crossing at (0, 0): four blocks leave a '+' (one AGV per arm)."""
+    return field_of([Box((sx * 2.4, sy * 2.4), (4.0, 4.0)) for sx in (-1, 1) for sy in (-1, 1)])
+
+
 def test_crossing_lower_priority_yields_higher_drives():
     a = dict(pose=(0.0, -2.0, math.pi / 2), v=0.6)   # goes north through (0, 0)
     b = dict(pose=(-2.0, 0.0, 0.0), v=0.6)           # goes east through (0, 0)
     low = make_planner("improved")
     high = make_planner("improved")
-    ctx_low = ctx_at(a["pose"], v=0.6, goal=(0, 5), agent_id="low", priority=1,
+    cross = narrow_crossroad()
+    ctx_low = ctx_at(a["pose"], v=0.6, goal=(0, 5), agent_id="low", priority=1, field=cross,
                      neighbours=[neighbour(b["pose"], v=0.6, prio=2, nid="high", goal=(5, 0))])
-    ctx_high = ctx_at(b["pose"], v=0.6, goal=(5, 0), agent_id="high", priority=2,
+    ctx_high = ctx_at(b["pose"], v=0.6, goal=(5, 0), agent_id="high", priority=2, field=cross,
                       neighbours=[neighbour(a["pose"], v=0.6, prio=1, nid="low", goal=(0, 5))])
     p_low, p_high = low.plan(ctx_low), high.plan(ctx_high)
     assert p_low.mode == T.YIELDING and p_high.mode == T.DRIVING
@@ -204,6 +230,14 @@ def test_crossing_lower_priority_yields_higher_drives():
     ctx_low.neighbours = [neighbour((1.5, 0.0, 0.0), v=0.6, prio=2, nid="high", goal=(5, 0))]
     ctx_low.t = 1.0
     assert low.plan(ctx_low).mode == T.DRIVING
+
+
+def test_on_open_ground_nobody_waits_at_a_crossing():
+    """Where there is room to pass, V_d and hide get the two past each other: the crossing
+    rule is for junctions too narrow for that (the paper's 'terrain limits')."""
+    me = ctx_at((0.0, -2.0, math.pi / 2), v=0.6, goal=(0, 5), agent_id="low", priority=1,
+                neighbours=[neighbour((-2.0, 0.0, 0.0), v=0.6, prio=2, nid="high", goal=(5, 0))])
+    assert make_planner("improved").plan(me).mode == T.DRIVING
 
 
 def corridor_field():
@@ -490,7 +524,7 @@ def test_the_path_goes_round_an_agv_stopped_for_good():
     """A dead AGV's disc (its process vanished; the world braked it) is an obstacle of the
     path: the carrot no longer lies straight through it, and it takes effect at once, not at
     the next refresh. Neighbours that still drive are not."""
-    from agv_agent.planner.dwa import stopped_discs
+    from agv_agent.planner.dwa import standing_discs
     from agv_agent.planner.navigation import NavigationFunction
 
     nav = NavigationFunction(ROBOT.radius, clearance=0.1)
@@ -499,10 +533,10 @@ def test_the_path_goes_round_an_agv_stopped_for_good():
     free = nav.carrot(pose)
     assert abs(free[1]) < 0.06 and free[0] > 2.5       # straight on (a cell centre, 0.1 m grid)
     dead = neighbour((2.0, 0.0, 0.0), mode=T.STOPPED)
-    live = neighbour((2.0, 0.0, 0.0), mode=T.DRIVING, nid="c")
+    live = neighbour((2.0, 0.0, 0.0), v=0.5, mode=T.DRIVING, nid="c")
     ctx = ctx_at(pose, neighbours=[dead, live])
-    assert stopped_discs(ctx).tolist() == [[2.0, 0.0, ROBOT.radius]]
-    nav.update(EMPTY, (8.0, 0.0), 0.1, stopped_discs(ctx))         # well within refresh_s
+    assert standing_discs(ctx).tolist() == [[2.0, 0.0, ROBOT.radius]]
+    nav.update(EMPTY, (8.0, 0.0), 0.1, standing_discs(ctx))        # well within refresh_s
     c = nav.carrot(pose)
     # the sight line to the carrot keeps the radius clear of the dead AGV's disc
     s = np.linspace(0.0, 1.0, 50)
@@ -510,15 +544,15 @@ def test_the_path_goes_round_an_agv_stopped_for_good():
     assert gap.min() > ROBOT.radius
     r, col = nav.cell((2.0, 0.0))
     assert not np.isfinite(nav.cost[r, col])                      # the disc is off the grid
-    nav.update(EMPTY, (8.0, 0.0), 0.2, stopped_discs(ctx_at(pose, neighbours=[live])))
+    nav.update(EMPTY, (8.0, 0.0), 0.2, standing_discs(ctx_at(pose, neighbours=[live])))
     assert np.allclose(nav.carrot(pose), free)                    # gone again: straight on
 
 
-def test_only_the_improved_planner_routes_round_stopped_agvs():
+def test_only_the_improved_planner_routes_round_standing_agvs():
     """The classic DWA (the paper's baseline) knows no other AGVs, not even dead ones."""
-    from agv_agent.planner.dwa import stopped_discs
+    from agv_agent.planner.dwa import standing_discs
 
-    assert make_planner("improved").nav_blocked is stopped_discs
+    assert make_planner("improved").nav_blocked is standing_discs
     assert make_planner("baseline").nav_blocked is None
 
 
@@ -532,7 +566,7 @@ def test_a_state_older_than_stale_forget_is_no_ghost():
     crossing = dict(pose=(-2.0, 0.0, 0.0), v=0.6, prio=2, nid="high", goal=(5, 0))
     for age, mode in ((0.1, T.YIELDING), (p.stale_forget_s + 0.1, T.DRIVING)):
         plan = make_planner("improved").plan(
-            ctx_at(**me, neighbours=[neighbour(**crossing, age=age)]))
+            ctx_at(**me, field=narrow_crossroad(), neighbours=[neighbour(**crossing, age=age)]))
         assert plan.mode == mode, age
     # a ghost standing right in front: its disc would make every sample ahead illegal
     ahead = dict(pose=(0.0, -1.45, -math.pi / 2), prio=2, nid="high")
