@@ -257,6 +257,14 @@ class AgentBrain:
         return Plan(v=last.v, w=last.w, trajectory=traj, mode=last.mode, vd=vd,
                     n_samples=0, n_admissible=last.n_admissible, rejected={})
 
+    def map_now(self) -> tuple[np.ndarray, np.ndarray | None, tuple, float]:
+        """The 2D map planned on: (occupied, observed or None when all is known, origin of cell
+        (0, 0)'s corner, resolution); rows are y."""
+        if self.mapper is not None:
+            return (self.mapper.occupancy(), self.mapper.flat.known_count > 0,
+                    self.mapper.origin2d, self.mapper.params.field_resolution)
+        return self.field.occupied, None, self.field.origin, self.field.resolution
+
     def stats(self) -> dict:
         """Flat counters for the `stats` message."""
         c = self.counters

@@ -4,6 +4,7 @@ Keys (agv_agent.protocol.Keys):
   queries    sim/{id}/config          (so a remote agent needs only its id)
   subscribes sim/{id}/sense, fleet/{near}/state, sim/events, liveliness alive/*
   publishes  sim/{id}/cmd, fleet/{id}/state, fleet/{id}/plan (only while someone listens),
+             fleet/{id}/map (every map_every_s of sim time, only while someone listens),
              fleet/{id}/stats, liveliness alive/{id}
 
 Scale: the agent subscribes to the states of the agents its sense lists as `near` (within
@@ -31,7 +32,7 @@ from dataclasses import dataclass
 
 import zenoh
 
-from agv_agent import latency, protocol
+from agv_agent import latency, map_codec, protocol
 from agv_agent.brain import AgentBrain
 from agv_agent.link import LinkLayer
 from agv_agent.protocol import DropCounter, Keys
@@ -51,6 +52,7 @@ class AgentOptions:
     start_timeout_s: float = 120.0      # joined, no first tick for this long: exit (see
                                         #   silence_verdict; the launcher passes its own)
     stats_every_s: float = 1.0          # sim time between stats messages
+    map_every_s: float = 1.0            # sim time between map messages (while subscribed)
     unsubscribe_after_s: float = 5.0    # drop a state subscription once not near for this long
     plan_scores: bool = False           # add samples and per-critic scores to `plan`
     profile: str | None = None          # write a cProfile of the control loop to this file
@@ -82,6 +84,7 @@ class AgentNode:
         self.latency_hist = latency.new_counts()   # every delivery, for the fleet's pooled p99
         self.cpu_ms = Samples(20_000)            # control thread only: no lock
         self.missed_cycles = 0
+        self.maps_sent = 0
         self.config_retries = 0      # config queries answered by an error, not by the world
         self.switches_at_start = 0
 
@@ -170,6 +173,7 @@ class AgentNode:
         pub_state = session.declare_publisher(k.state(me))
         pub_plan = session.declare_publisher(k.plan(me))
         pub_stats = session.declare_publisher(k.stats(me))
+        self.pub_map = session.declare_publisher(k.map(me))
         self.session = session
         subs = [session.declare_subscriber(k.sense(me), direct(self._on_sense)),
                 session.declare_subscriber(k.events, direct(self._on_event)),
@@ -255,7 +259,7 @@ class AgentNode:
         last_tick, last_cmd = -1, None
         last_sense_wall = time.monotonic()
         braked = False
-        next_stats_t = 0.0
+        next_stats_t = next_map_t = 0.0
         dt = self.brain.dt
         while not self.stop.is_set() and not self.run_ended.is_set():
             try:
@@ -309,6 +313,11 @@ class AgentNode:
             self.cpu_ms.add((time.process_time() - cpu0) * 1e3)
             if time.monotonic() - sense["_received"] > dt:
                 self.missed_cycles += 1
+            # after the command went out: a map costs a few ms, never the cycle's deadline
+            if sense["t"] >= next_map_t and self.pub_map.matching_status.matching:
+                self.pub_map.put(self._map_message(sense))
+                self.maps_sent += 1
+                next_map_t = sense["t"] + self.opts.map_every_s
             if sense["t"] >= next_stats_t:
                 self._publish_stats(pub_stats, tick=last_tick, t=sense["t"])
                 next_stats_t = sense["t"] + self.opts.stats_every_s
@@ -354,6 +363,15 @@ class AgentNode:
             fields["rejected"] = {k: int(v) for k, v in plan.rejected.items()}
         return protocol.encode("plan", **fields)
 
+    def _map_message(self, sense: dict) -> bytes:
+        occupied, known, origin, resolution = self.brain.map_now()
+        cells = map_codec.cells_of(occupied, known)
+        return protocol.encode("map", id=self.opts.agent_id, tick=sense["tick"], t=sense["t"],
+                               resolution=float(resolution),
+                               origin=[float(origin[0]), float(origin[1])],
+                               width=int(cells.shape[1]), height=int(cells.shape[0]),
+                               cells=map_codec.encode_cells(cells))
+
     def _publish_stats(self, pub, tick=None, t=None, final=False) -> None:
         if self.brain is None:
             return
@@ -382,7 +400,7 @@ class AgentNode:
         cpu_p50, cpu_p99 = self.cpu_ms.percentiles(50, 99)
         lat_p50, lat_p99 = lat.percentiles(50, 99)
         return {
-            "msgs_in": msgs_in, "missed_cycles": self.missed_cycles,
+            "msgs_in": msgs_in, "missed_cycles": self.missed_cycles, "maps_sent": self.maps_sent,
             "cpu_ms_p50": cpu_p50, "cpu_ms_p99": cpu_p99, "cpu_ms_mean": self.cpu_ms.mean(),
             "latency_ms_p50": lat_p50,
             "latency_ms_p99": lat_p99,

@@ -61,6 +61,9 @@ class Keys:
     def stats(self, agent: str) -> str:
         return f"{self.ns}/fleet/{agent}/stats"
 
+    def map(self, agent: str) -> str:
+        return f"{self.ns}/fleet/{agent}/map"
+
     def alive(self, name: str) -> str:
         return f"{self.ns}/alive/{name}"
 
@@ -196,6 +199,16 @@ SCHEMAS: dict[str, dict[str, F]] = {
         "samples": F("floats", required=False, cols=2, lo=-100.0, hi=100.0),
         "scores": F("map", required=False, values=F("floats", lo=-1e12, hi=1e12)),
         "rejected": F("map", required=False, values=F("int", lo=0, hi=2**31)),
+    },
+    # agent -> viewers: the 2D map, at a low rate and only while someone subscribes.
+    # `cells` is a PNG of uint8 (height, width), row 0 at origin y, column 0 at origin x:
+    # 0 free, 100 occupied, 255 unknown (nav_msgs/OccupancyGrid's values as uint8)
+    "map": {
+        "id": _ID, "tick": _TICK, "t": _TIME,
+        "resolution": F("float", lo=1e-4, hi=100.0),
+        "origin": F("floats", n=2, lo=-_BIG, hi=_BIG),      # world x, y of cell (0, 0)'s corner
+        "width": F("int", lo=1, hi=1 << 15), "height": F("int", lo=1, hi=1 << 15),
+        "cells": F("bytes", max_len=MAX_PAYLOAD),
     },
     # agent -> recorder / launcher: counters and timings
     "stats": {
