@@ -25,7 +25,9 @@ PLUGIN_COMMANDS = {
     "view": ("viewer", "convert an MCAP log to a rerun recording (.rrd)"),
     "summarize": ("summarize", "recompute summary.json from an MCAP log"),
     "trace": ("trace", "re-run one AGV's brain on its recorded inputs: why it did what it did"),
-    "export": ("foxglove", "export an MCAP log that Foxglove opens (JSON channels)"),
+    "export": ("export", "export an MCAP log for Foxglove (JSON or well-known schemas) or "
+                         "ROS 2 (rosbag2 MCAP)"),
+    "export-map": ("map_export", "write an AGV's recorded 2D map as map_server PGM + YAML"),
     "eval": ("evaluate", "batch evaluation: baseline vs improved, random suites, dropouts"),
     "inject": ("inject", "inject a fault into a running fleet"),
     "router": ("router", "run a Zenoh router (rendezvous for clients on a LAN)"),
@@ -142,6 +144,8 @@ def cmd_run(args) -> int:
                       realtime=args.realtime, seed=args.seed, planner=args.planner,
                       tracker=args.tracker, map=args.map_kind, radio=args.radio,
                       record=not args.no_record, rerun=args.rerun, quiet=args.quiet,
+                      foxglove_port=args.foxglove,
+                      foxglove_mcap=Path(args.foxglove_mcap) if args.foxglove_mcap else None,
                       plan_scores=args.plan_scores, profile=args.profile,
                       phases=args.phases, pin_agents=args.pin_agents)
     code, summary = run_fleet(sc, opts, stop)
@@ -260,6 +264,11 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--no-record", action="store_true", help="do not write fleet.mcap")
     p.add_argument("--rerun", metavar="DEST",
                    help="stream live to rerun: a .rrd path, or 'spawn'/'connect' for a viewer")
+    p.add_argument("--foxglove", nargs="?", type=int, const=8765, metavar="PORT",
+                   help="serve the run live to Foxglove (WebSocket, ws://127.0.0.1:PORT, "
+                        "default 8765); writes OUT/foxglove-layout.json to open it with")
+    p.add_argument("--foxglove-mcap", metavar="PATH",
+                   help="also write the run in Foxglove's well-known schemas to PATH (.mcap)")
     p.add_argument("--quiet", action="store_true", help="no progress, no table")
     p.add_argument("--plan-scores", action="store_true",
                    help="agents add every sample's per-critic scores to their plan messages "

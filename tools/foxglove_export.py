@@ -128,27 +128,10 @@ class LiveFoxglove:
                   + (f", last error {self.error}" if self.error else ""), file=sys.stderr)
 
 
-def agents_in(log, ns: str = protocol.DEFAULT_NS) -> list[str]:
-    """The fleet's ids: the start event's, else every id a key names."""
-    ids: set[str] = set()
-    keys = protocol.Keys(ns)
-    for m in log.messages():
-        if m.msg_type == "events":
-            msg = protocol.decode("events", m.data)
-            if msg is not None and msg["kind"] == "start":
-                found = (msg.get("detail") or {}).get("agents")
-                if found:
-                    return sorted(found)
-        agent = keys.agent_of(m.key)
-        if agent and m.msg_type in ("state", "sense", "plan", "map"):
-            ids.add(agent)
-    return sorted(ids)
-
-
 def export(src: Path, dst: Path, ns: str = protocol.DEFAULT_NS,
            params: SceneParams | None = None) -> dict:
     """A recorded log -> an MCAP of Foxglove's well-known schemas; returns what it wrote."""
-    from agv_tools.recorder import McapLog
+    from agv_tools.recorder import McapLog, agents_in
 
     log = McapLog(src)
     sink = FoxgloveSink(agents_in(log, ns), mcap_path=dst, ns=ns, params=params)

@@ -49,6 +49,8 @@ class RunOptions:
     radio: str | None = None
     record: bool = True
     rerun: str | None = None               # stream live to a rerun viewer / .rrd (issue 7)
+    foxglove_port: int | None = None       # serve the run live to Foxglove on this port
+    foxglove_mcap: Path | None = None      # write the run in Foxglove's well-known schemas
     progress: bool = True
     quiet: bool = False
     plan_scores: bool = False
@@ -217,6 +219,21 @@ def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[in
     keys = Keys(opts.ns)
     fleet = Fleet(opts, sc)
     watch = _Watch()
+    foxglove = None
+    if opts.foxglove_port is not None or opts.foxglove_mcap is not None:
+        from agv_tools.foxglove_export import LiveFoxglove
+        from agv_tools.foxglove_layout import layout_json
+
+        agents = [a.id for a in sc.agents]
+        try:
+            foxglove = LiveFoxglove(agents, opts.foxglove_mcap, opts.foxglove_port, ns=opts.ns)
+        except Exception as exc:  # noqa: BLE001 - e.g. the port is taken
+            print(f"error: foxglove: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT, None
+        (opts.out / "foxglove-layout.json").write_text(layout_json(agents))
+        if foxglove.sink.port is not None and not opts.quiet:
+            print(f"foxglove: ws://127.0.0.1:{foxglove.sink.port} (layout: "
+                  f"{opts.out / 'foxglove-layout.json'})", file=sys.stderr)
     if opts.record:
         from agv_tools.recorder import McapRecorder
 
@@ -225,7 +242,8 @@ def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[in
     if opts.rerun:
         from agv_tools.viewer import LiveView
 
-        live_view = LiveView(opts.rerun, ns=opts.ns)
+        live_view = LiveView(opts.rerun, ns=opts.ns, agents=[a.id for a in sc.agents])
+    viewers = [v for v in (live_view, foxglove) if v is not None]
 
     def on_sample(sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -233,15 +251,15 @@ def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[in
         if watch.recorder is not None:
             watch.recorder.on_sample(key, payload)
         msg_type = keys.message_type(key)
-        if msg_type not in SUMMARY_TYPES and live_view is None:
+        if msg_type not in SUMMARY_TYPES and not viewers:
             return   # the summary needs only these; decoding camera frames here costs a core
         if msg_type is None or msg_type == "config":
             return
         msg = protocol.decode(msg_type, payload, watch.drops)
         if msg is None:
             return
-        if live_view is not None:
-            live_view.feed(key, msg_type, msg)
+        for v in viewers:
+            v.feed(key, msg_type, msg)
         with watch.cond:
             watch.builder.feed(msg_type, msg)
             if msg_type == "truth":
@@ -270,7 +288,7 @@ def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[in
         # Recording or viewing takes everything. The summary alone takes only its four
         # types: subscribed to all, the launcher made every agent encode a plan message each
         # cycle (publishers see a match) and the world send every camera frame twice.
-        watched = [keys.all] if watch.recorder is not None or live_view is not None else \
+        watched = [keys.all] if watch.recorder is not None or viewers else \
             [keys.events, keys.truth, keys.all_states, keys.all_stats]
         subs = [session.declare_subscriber(k, on_sample) for k in watched]
         token = session.liveliness().declare_token(keys.alive("launcher"))
@@ -284,8 +302,8 @@ def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[in
                 sub.undeclare()
             if watch.recorder is not None:
                 watch.recorder.close()
-            if live_view is not None:
-                live_view.close()
+            for v in viewers:
+                v.close()
     if code == EXIT_OK:
         with watch.cond:
             summary = watch.builder.summary()

@@ -302,6 +302,23 @@ class McapLog:
         return Counter(m.key for m in self.messages())
 
 
+def agents_in(log, ns: str = protocol.DEFAULT_NS) -> list[str]:
+    """The fleet's ids: the start event's, else every id a key names."""
+    ids: set[str] = set()
+    keys = protocol.Keys(ns)
+    for m in log.messages():
+        if m.msg_type == "events":
+            msg = protocol.decode("events", m.data)
+            if msg is not None and msg["kind"] == "start":
+                found = (msg.get("detail") or {}).get("agents")
+                if found:
+                    return sorted(found)
+        agent = keys.agent_of(m.key)
+        if agent and m.msg_type in ("state", "sense", "plan", "map"):
+            ids.add(agent)
+    return sorted(ids)
+
+
 def recover(src: Path, dst: Path, ns: str = protocol.DEFAULT_NS,
             params: RecorderParams | None = None) -> dict:
     """Rewrite a (possibly truncated) log into a complete MCAP file; returns what it did."""

@@ -16,6 +16,9 @@ set from each message's `t`. Entities:
   world/collisions                       where collisions happened
   plots/{v,w,separation}/{id}            v [m/s], omega [rad/s], gap to the nearest AGV [m]
   events                                 every world event as a text log
+  maps/{id}                              the AGV's 2D map (map messages), north up: free
+                                         white, occupied black, unknown grey
+  cameras/{id}/depth                     its depth image (sense), every depth_every_s
 
 The 3D view looks at the floor (z up); lines are drawn just above it.
 """
@@ -32,7 +35,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from agv_agent import protocol
+from agv_agent import map_codec, protocol
+from agv_agent.depth_codec import decode_depth
 from agv_agent.planner.multi_agv import ReachRegion
 from agv_agent.planner.types import NeighbourState
 from world_sim.geometry import Box, Cylinder
@@ -52,17 +56,31 @@ class ViewerParams:
     body_height: float = 0.3       # [m], the AGV cylinder drawn
     line_z: float = 0.02           # [m] lines float this far above the floor
     live_queue_size: int = 20_000  # LiveView: messages buffered before it drops
+    depth_every_s: float = 0.5     # sim seconds between an AGV's depth images drawn
 
 
-def blueprint() -> rrb.Blueprint:
+def blueprint(agents=()) -> rrb.Blueprint:
+    """The layout; with the fleet's ids, a tab per AGV's map and depth image as well."""
+    side = [rrb.TimeSeriesView(origin="/plots/v", name="v [m/s]"),
+            rrb.TimeSeriesView(origin="/plots/w", name="ω [rad/s]"),
+            rrb.TimeSeriesView(origin="/plots/separation", name="gap to nearest AGV [m]"),
+            rrb.TextLogView(origin="/events", name="events")]
+    if agents:
+        side.insert(0, rrb.Tabs(*[rrb.Horizontal(
+            rrb.Spatial2DView(origin=f"/maps/{a}", name=f"{a} map"),
+            rrb.Spatial2DView(origin=f"/cameras/{a}", name=f"{a} depth"), name=a)
+            for a in agents]))
     return rrb.Blueprint(rrb.Horizontal(
-        rrb.Spatial3DView(origin="/world", name="fleet"),
-        rrb.Vertical(rrb.TimeSeriesView(origin="/plots/v", name="v [m/s]"),
-                     rrb.TimeSeriesView(origin="/plots/w", name="ω [rad/s]"),
-                     rrb.TimeSeriesView(origin="/plots/separation",
-                                        name="gap to nearest AGV [m]"),
-                     rrb.TextLogView(origin="/events", name="events")),
+        rrb.Spatial3DView(origin="/world", name="fleet"), rrb.Vertical(*side),
         column_shares=[3, 2]), collapse_panels=False)
+
+
+def map_image(cells: np.ndarray) -> np.ndarray:
+    """Map cells (row 0 at the origin's y) -> a grey image, north up."""
+    img = np.full(cells.shape, 128, np.uint8)
+    img[cells == map_codec.FREE] = 255
+    img[cells == map_codec.OCCUPIED] = 0
+    return img[::-1].copy()
 
 
 def _xyz(xy, z: float) -> np.ndarray:
@@ -107,6 +125,7 @@ class FleetLogger:
         self.collisions: list = []
         self.min_sep = math.inf
         self.logged = 0
+        self.next_depth_t: dict[str, float] = {}
 
     def _col(self, agent: str) -> tuple:
         c = self.colour.get(agent)
@@ -123,6 +142,9 @@ class FleetLogger:
         if isinstance(t, (int, float)):
             self.t = float(t)
         self.rec.set_time(TIMELINE, duration=self.t)
+        if msg_type == "sense":
+            self._on_sense(self.keys.agent_of(key or ""), msg)
+            return
         handler = getattr(self, f"_on_{msg_type}", None)
         if handler is not None:
             handler(msg)
@@ -240,6 +262,20 @@ class FleetLogger:
             self._log(f"world/{agent}/mpc", rr.LineStrips3D(
                 [_xyz(mpc[:, :2], 2.5 * z)], colors=(20, 20, 20), radii=0.01))
 
+    def _on_map(self, m: dict) -> None:
+        gm = map_codec.decode_map(m)
+        if gm is not None:
+            self._log(f"maps/{gm.agent}", rr.Image(map_image(gm.cells)))
+
+    def _on_sense(self, agent: str | None, s: dict) -> None:
+        if agent is None or s.get("depth") is None or self.t < self.next_depth_t.get(agent, 0):
+            return
+        depth = decode_depth(s["depth"])
+        if depth is not None:
+            self.next_depth_t[agent] = self.t + self.p.depth_every_s
+            scale = float((s.get("intrinsics") or {}).get("depth_scale", 0.001))
+            self._log(f"cameras/{agent}/depth", rr.DepthImage(depth, meter=1.0 / scale))
+
     def _on_links(self, m: dict) -> None:
         hear = m["hear"]
         pairs: dict[tuple, int] = {}
@@ -263,18 +299,19 @@ class LiveView:
     threads: it only queues (dropping, counted, when full); one thread does the logging."""
 
     def __init__(self, dest: str, ns: str = protocol.DEFAULT_NS,
-                 params: ViewerParams | None = None):
+                 params: ViewerParams | None = None, agents=()):
         self.params = params or ViewerParams()
         self.rec = rr.RecordingStream(APP_ID)
+        bp = blueprint(agents)
         if dest == "spawn":
-            self.rec.spawn(default_blueprint=blueprint())
+            self.rec.spawn(default_blueprint=bp)
         elif dest == "connect":
-            self.rec.connect_grpc(default_blueprint=blueprint())
+            self.rec.connect_grpc(default_blueprint=bp)
         elif dest.startswith(("rerun://", "rerun+http://", "rerun+https://")):
-            self.rec.connect_grpc(dest, default_blueprint=blueprint())
+            self.rec.connect_grpc(dest, default_blueprint=bp)
         else:
             Path(dest).parent.mkdir(parents=True, exist_ok=True)
-            self.rec.save(dest, default_blueprint=blueprint())
+            self.rec.save(dest, default_blueprint=bp)
         self.logger = FleetLogger(self.rec, ns, self.params)
         self.dropped = 0
         self.error: str | None = None
@@ -319,11 +356,11 @@ def convert(src: Path, dst: Path, ns: str = protocol.DEFAULT_NS,
             params: ViewerParams | None = None, t_from: float | None = None,
             t_to: float | None = None) -> dict:
     """An MCAP log to an .rrd file; returns counts."""
-    from agv_tools.recorder import McapLog
+    from agv_tools.recorder import McapLog, agents_in
 
     log = McapLog(src)
     rec = rr.RecordingStream(APP_ID)
-    rec.save(str(dst), default_blueprint=blueprint())
+    rec.save(str(dst), default_blueprint=blueprint(agents_in(log, ns)))
     logger = FleetLogger(rec, ns, params)
     n = 0
     for m, msg in log.decoded():

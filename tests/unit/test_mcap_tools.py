@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from agv_tools.foxglove import export, to_json_value
+from agv_tools.json_export import export, to_json_value
 from agv_tools.recorder import LogMessage, McapLog, McapRecorder
 from agv_tools.replay import replay_schedule
 from agv_tools.summarize import summarize

@@ -1,6 +1,4 @@
-"""Export an MCAP log that Foxglove opens: the same channels and JSON Schemas, messages as JSON.
-
-  agv-fleet export IN.mcap -o OUT.mcap
+"""An MCAP log with the same channels and JSON Schemas, messages as JSON (`agv-fleet export`).
 
 Foxglove decodes `json` messages with a `jsonschema` schema but not msgpack, so every message is
 unpacked and re-encoded as JSON. Bytes fields (the depth PNG of `sense`) become base64 strings,
@@ -13,7 +11,6 @@ from __future__ import annotations
 import base64
 import json
 import math
-import sys
 from pathlib import Path
 
 from agv_tools.recorder import McapLog, McapWriter, RecorderParams
@@ -57,19 +54,3 @@ def export(src: Path, dst: Path, drop_bytes: bool = False, ns: str = protocol.DE
         out.finish()
     return {"messages": n, "skipped": skipped, "truncated_input": log.truncated,
             "bytes_fields": "dropped" if drop_bytes else "base64"}
-
-
-def add_arguments(p) -> None:
-    p.add_argument("input", help="an .mcap log (msgpack messages)")
-    p.add_argument("-o", "--output", required=True, help="the JSON .mcap to write")
-    p.add_argument("--drop-bytes", action="store_true",
-                   help="leave bytes fields (depth PNG) out instead of base64-encoding them")
-
-
-def main(args) -> int:
-    src = Path(args.input)
-    if not src.exists():
-        print(f"error: {src}: no such file", file=sys.stderr)
-        return 2
-    print(json.dumps(export(src, Path(args.output), args.drop_bytes)))
-    return 0
