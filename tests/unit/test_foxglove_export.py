@@ -10,37 +10,14 @@ import pytest
 from agv_tools.cli import main as cli_main
 from agv_tools.foxglove_layout import DEPLOY_AGENTS, layout_json
 from agv_tools.foxglove_scene import MODE_COLOURS, topics
-from foxglove_schemas_protobuf import (CameraCalibration_pb2, CompressedImage_pb2,
-                                       FrameTransforms_pb2, Grid_pb2, Log_pb2,
-                                       PackedElementField_pb2, SceneUpdate_pb2)
+from foxglove_schemas_protobuf import Log_pb2, PackedElementField_pb2
 from interop_log import (AGENTS, INTRINSICS, ORIGIN, RES, SHAPE, TICKS, depth_image, map_cells,
                          pose, write_log)
-from mcap.reader import make_reader
+from interop_readers import read_foxglove
 
 from agv_agent.depth_codec import decode_depth
 
-PROTO = {"foxglove.SceneUpdate": SceneUpdate_pb2.SceneUpdate,
-         "foxglove.FrameTransforms": FrameTransforms_pb2.FrameTransforms,
-         "foxglove.Grid": Grid_pb2.Grid, "foxglove.CompressedImage":
-             CompressedImage_pb2.CompressedImage,
-         "foxglove.CameraCalibration": CameraCalibration_pb2.CameraCalibration,
-         "foxglove.Log": Log_pb2.Log}
 REPO = Path(__file__).resolve().parents[2]
-
-
-def read_foxglove(path: Path) -> dict[str, list]:
-    """topic -> [(log_time_ns, decoded message)] for every channel of the file."""
-    out = defaultdict(list)
-    with open(path, "rb") as f:
-        for schema, channel, msg in make_reader(f).iter_messages():
-            if schema.encoding == "protobuf":
-                m = PROTO[schema.name]()
-                m.ParseFromString(msg.data)
-            else:
-                assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
-                m = json.loads(msg.data)
-            out[channel.topic].append((msg.log_time, m))
-    return out
 
 
 @pytest.fixture(scope="module")

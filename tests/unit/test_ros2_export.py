@@ -1,8 +1,6 @@
 """`export --ros2`: decoded by two independent readers (rosbags' and the mcap ROS 2 decoder),
 every value checked against the original log."""
 import math
-from collections import defaultdict
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,36 +8,12 @@ from agv_tools.cli import main as cli_main
 from agv_tools.ros2_convert import topic_type
 from interop_log import (AGENTS, INTRINSICS, ORIGIN, RES, SHAPE, TICKS, depth_image, map_cells,
                          pose, write_log)
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
-from rosbags.rosbag2 import Reader
-from rosbags.typesys import Stores, get_typestore
+from interop_readers import with_mcap_ros2, with_rosbags
 
 TOPICS = {"/tf", "/tf_static", "/rosout"} | {
     f"/{a}/{t}" for a in AGENTS for t in (
         "odom", "ground_truth", "cmd_vel", "plan", "mpc_prediction", "map",
         "camera/depth/image_raw", "camera/depth/camera_info")}
-
-
-def with_rosbags(path: Path) -> dict[str, list]:
-    store = get_typestore(Stores.ROS2_JAZZY)
-    out = defaultdict(list)
-    with Reader(path) as r:
-        for conn, t, raw in r.messages():
-            assert conn.msgdef.format.name == "MSG"          # ros2msg schemas
-            out[conn.topic].append((t, conn.msgtype, store.deserialize_cdr(raw, conn.msgtype)))
-    return out
-
-
-def with_mcap_ros2(path: Path) -> dict[str, list]:
-    out = defaultdict(list)
-    with open(path, "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        assert reader.get_header().profile == "ros2"
-        for schema, channel, msg, decoded in reader.iter_decoded_messages():
-            assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
-            out[channel.topic].append((msg.log_time, schema.name, decoded))
-    return out
 
 
 @pytest.fixture(scope="module", params=["file", "dir"])
