@@ -25,8 +25,7 @@ PLUGIN_COMMANDS = {
     "view": ("viewer", "convert an MCAP log to a rerun recording (.rrd)"),
     "summarize": ("summarize", "recompute summary.json from an MCAP log"),
     "trace": ("trace", "re-run one AGV's brain on its recorded inputs: why it did what it did"),
-    "export": ("export", "export an MCAP log for Foxglove (JSON or well-known schemas) or "
-                         "ROS 2 (rosbag2 MCAP)"),
+    "export": ("export", "export an MCAP log for Foxglove (JSON or well-known schemas) or ROS 2"),
     "export-map": ("map_export", "write an AGV's recorded 2D map as map_server PGM + YAML"),
     "eval": ("evaluate", "batch evaluation: baseline vs improved, random suites, dropouts"),
     "inject": ("inject", "inject a fault into a running fleet"),

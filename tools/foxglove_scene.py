@@ -124,7 +124,7 @@ def calibration(intr: dict, t: float, frame: str) -> fm.CameraCalibration:
 
 
 def grid(m: map_codec.GridMap) -> fm.Grid:
-    h, w = m.cells.shape
+    w = m.cells.shape[1]
     return fm.Grid(
         timestamp=stamp(m.t), frame_id=WORLD, pose=_pose(m.origin[0], m.origin[1]),
         column_count=w, cell_size=fm.Vector2(x=m.resolution, y=m.resolution),

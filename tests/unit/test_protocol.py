@@ -17,6 +17,8 @@ GOOD = {
                   goal=[0.0, 0.0], plan_ms=1.2),
     "plan": dict(id="agv1", tick=3, t=0.3, traj=[[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]],
                  scores={"heading": [0.1, 0.2]}, rejected={"v_a": 3}),
+    "map": dict(id="agv1", tick=3, t=0.3, resolution=0.05, origin=[-1.0, -2.0], width=2,
+                height=1, cells=b"\x89PNG"),
     "stats": dict(id="agv1", tick=3, t=0.3, counters={"cycles": 3.0},
                   latency_hist=[0] * latency.N_BINS),
     "links": dict(tick=1, t=0.1, hear={"agv1": {"agv2": [0.3, 100.0]}}),
