@@ -1,6 +1,6 @@
 """Decoded bus messages -> Foxglove's well-known messages (foxglove-sdk types). No I/O.
 
-`FoxgloveScene.feed(msg_type, msg)` returns `(topic, message)` pairs; a sink
+`FoxgloveScene.feed(key, msg_type, msg)` returns `(topic, message)` pairs; a sink
 (agv_tools.foxglove_export) logs them on channels named by `topics(agents)`. Frames:
 
   world -> {id}/base_link (true pose, truth) -> {id}/camera (optical: x right, y down, z ahead)
