@@ -50,13 +50,13 @@ class FoxgloveSink:
                 self.channels[topic] = getattr(fc, f"{kind}Channel")(topic, context=self.ctx)
         self.writer = None
         self.server = None
+        if port is not None:         # first: a taken port fails before any file is made
+            self.server = foxglove.start_server(name="agv-fleet", host=host, port=port,
+                                                context=self.ctx)
         if mcap_path is not None:
             Path(mcap_path).parent.mkdir(parents=True, exist_ok=True)
             self.writer = foxglove.open_mcap(str(mcap_path), allow_overwrite=True,
                                              context=self.ctx)
-        if port is not None:
-            self.server = foxglove.start_server(name="agv-fleet", host=host, port=port,
-                                                context=self.ctx)
         self.skipped = 0     # messages for an agent the sink was not told of
 
     @property
@@ -144,4 +144,5 @@ def export(src: Path, dst: Path, ns: str = protocol.DEFAULT_NS,
     finally:
         sink.close()
     return {"messages_read": n, "invalid_skipped": drops.total(),
+            "undecodable_maps": sink.scene.bad_maps, "undecodable_frames": sink.scene.bad_frames,
             "written": dict(sorted(sink.counts.items())), "truncated_input": log.truncated}

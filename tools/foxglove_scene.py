@@ -14,7 +14,9 @@ Topics:
   /{id}/scene                  SceneUpdate       body disc + heading in the mode's colour,
                                                  chosen DWA trajectory, MPC prediction, V_d region
   /{id}/map                    Grid              the AGV's 2D map (int8 occupancy: -1, 0, 100)
-  /{id}/camera/depth           CompressedImage   the 16-bit depth PNG as sent by the world
+  /{id}/camera/depth           CompressedImage   the depth frame as an 8-bit PNG for display
+                                                 (depth_preview; the log and the ROS 2
+                                                 export keep the millimetres)
   /{id}/camera/calibration     CameraCalibration its pinhole intrinsics
   /{id}/state                  JSON              the state message (v, w, mode...: plots)
   /fleet/gaps                  JSON              gap to the nearest AGV per AGV, and the least
@@ -26,11 +28,13 @@ import json
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from foxglove import messages as fm
 from scipy.spatial.transform import Rotation
 
 from agv_agent import map_codec, protocol
+from agv_agent.depth_codec import decode_depth
 from agv_agent.mapping.pinhole import camera_rotation
 from world_sim.geometry import Box, Cylinder
 from world_sim.scenario import obstacles_from_tables
@@ -123,6 +127,21 @@ def calibration(intr: dict, t: float, frame: str) -> fm.CameraCalibration:
         P=[fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0])
 
 
+def depth_preview(png: bytes, intr: dict) -> bytes | None:
+    """The world's 16-bit mm depth PNG -> an 8-bit PNG, 0 = no return, 1..255 = near..range_max.
+    A browser decodes a PNG to 8 bits a channel, which puts a 3 m camera's mm depths in the
+    lowest 5 % of the grey range: a black image."""
+    depth = decode_depth(png)
+    if depth is None:
+        return None
+    far = float(intr.get("range_max", 0.0)) / float(intr.get("depth_scale", 0.001))
+    if not far > 0:
+        return None
+    img = np.where(depth > 0, 1.0 + 254.0 * np.minimum(depth / far, 1.0), 0.0)
+    ok, buf = cv2.imencode(".png", np.rint(img).astype(np.uint8))
+    return buf.tobytes() if ok else None
+
+
 def grid(m: map_codec.GridMap) -> fm.Grid:
     w = m.cells.shape[1]
     return fm.Grid(
@@ -148,7 +167,7 @@ class FoxgloveScene:
         self.pose: dict[str, tuple] = {}
         self.mounts: dict[str, tuple] = {}
         self.next_resend_t = math.inf
-        self.bad_maps = 0
+        self.bad_maps = self.bad_frames = 0
 
     def _col(self, agent: str) -> tuple:
         if agent not in self.colour:
@@ -324,7 +343,10 @@ class FoxgloveScene:
         if agent not in self.mounts and "pitch_deg" in intr and "mount_height" in intr:
             self.mounts[agent] = camera_mount(intr)
         frame = camera_frame(agent)
+        preview = depth_preview(s["depth"], intr)
+        if preview is None:
+            self.bad_frames += 1
+            return []
         return [(f"/{agent}/camera/depth", fm.CompressedImage(
-                    timestamp=stamp(s["t"]), frame_id=frame, data=bytes(s["depth"]),
-                    format="png")),
+                    timestamp=stamp(s["t"]), frame_id=frame, data=preview, format="png")),
                 (f"/{agent}/camera/calibration", calibration(intr, s["t"], frame))]

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 import pytest
 import zenoh
-from agv_tools.foxglove_scene import topics
+from agv_tools.foxglove_scene import depth_preview, topics
 from agv_tools.launcher import free_port
 from agv_tools.map_export import cells_from_pgm
 from agv_tools.recorder import McapLog
@@ -113,7 +113,7 @@ def test_foxglove_export_and_the_recorder_file_carry_every_channel(recorded, tmp
     depth = [(m, msg) for m, msg in by["sense"] if m.key == K.sense("agv2") and "depth" in msg]
     images = exported["/agv2/camera/depth"]
     assert len(images) == len(depth)
-    assert np.array_equal(decode_depth(images[-1][1].data), decode_depth(depth[-1][1]["depth"]))
+    assert images[-1][1].data == depth_preview(depth[-1][1]["depth"], depth[-1][1]["intrinsics"])
     assert images[-1][0] == depth[-1][0].log_time_ns
     assert len(exported["/tf"]) == len(by["truth"])
     assert len(exported["/events"]) == len(by["events"])

@@ -5,6 +5,7 @@ import math
 from collections import defaultdict
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 from agv_tools.cli import main as cli_main
@@ -15,7 +16,6 @@ from interop_log import (AGENTS, INTRINSICS, ORIGIN, RES, SHAPE, TICKS, depth_im
                          pose, write_log)
 from interop_readers import read_foxglove
 
-from agv_agent.depth_codec import decode_depth
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -98,7 +98,11 @@ def test_depth_image_and_calibration(exported):
     assert len(images) == TICKS // 2 + 1
     img = images[-1][1]
     assert img.format == "png" and img.frame_id == "agv1/camera"
-    assert np.array_equal(decode_depth(img.data), depth_image(TICKS))
+    shown = cv2.imdecode(np.frombuffer(img.data, np.uint8), cv2.IMREAD_UNCHANGED)
+    mm = depth_image(TICKS).astype(float)
+    far = INTRINSICS["range_max"] * 1000.0
+    assert shown.dtype == np.uint8 and shown[0, 0] == 0 and (shown[mm > 0] >= 1).all()
+    assert np.array_equal(shown, np.rint(np.where(mm > 0, 1 + 254 * np.minimum(mm / far, 1), 0)))
     cal = exported["/agv1/camera/calibration"][-1][1]
     assert (cal.width, cal.height) == (16, 8)
     assert list(cal.K) == pytest.approx([INTRINSICS["fx"], 0, INTRINSICS["cx"], 0,
