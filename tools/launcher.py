@@ -228,7 +228,8 @@ def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[in
         try:
             foxglove = LiveFoxglove(agents, opts.foxglove_mcap, opts.foxglove_port, ns=opts.ns)
         except Exception as exc:  # noqa: BLE001 - e.g. the port is taken
-            print(f"error: foxglove: {exc}", file=sys.stderr)
+            hint = " (choose a free port: --foxglove PORT)" if opts.foxglove_port else ""
+            print(f"error: foxglove: {exc}{hint}", file=sys.stderr)
             return EXIT_BAD_INPUT, None
         (opts.out / "foxglove-layout.json").write_text(layout_json(agents))
         if foxglove.sink.port is not None and not opts.quiet:
