@@ -17,6 +17,7 @@ from agv_agent.odometry import Odometry
 from agv_agent.params import from_table
 from agv_agent.planner import PlannerParams, make_planner
 from agv_agent.planner.dwa import NO_SAMPLE, discs, heard_recently
+from agv_agent.planner.registry import FloorPlan
 from agv_agent.planner.types import ARRIVED, STOPPED, NeighbourState, Plan, PlanContext
 from agv_agent.planner.window import dynamic_window
 from agv_agent.robot import RobotParams
@@ -74,7 +75,9 @@ class AgentBrain:
         self.comm_range = float(world["comm_range"])
         self.sense_range = float(sections.get("camera", {}).get("range_max", 2.5))
         planner_params = from_table(PlannerParams, sections["planner"], "planner")
-        self.planner = make_planner(self.kinds["planner"], planner_params, self.robot)
+        self.planner = make_planner(self.kinds["planner"], planner_params, self.robot,
+                                    FloorPlan(tuple(world["bounds"]), tuple(world["obstacles"]),
+                                              self.kinds["mapping"]))
         # the camera mapper masks the returns of the AGVs it knows where they are, not those
         # of ghosts (states too old to say where): those may stand where a real obstacle is
         self.forget_s = planner_params.stale_forget_s
@@ -253,7 +256,9 @@ class AgentBrain:
         mode, and the V_d reachable from the velocity now (what neighbours are told)."""
         last = self.last_plan
         traj = last.trajectory[min(self.plan_age, len(last.trajectory) - 1):]
-        vd = dynamic_window(ctx.v, ctx.w, self.robot, self.planner.core.window_time(ctx))
+        core = getattr(self.planner, "core", None)   # a DWA's; other planners: one period
+        vd = dynamic_window(ctx.v, ctx.w, self.robot,
+                            ctx.dt if core is None else core.window_time(ctx))
         return Plan(v=last.v, w=last.w, trajectory=traj, mode=last.mode, vd=vd,
                     n_samples=0, n_admissible=last.n_admissible, rejected={})
 

@@ -47,6 +47,12 @@ def _coerce(tp, value, path: str):
         if len(value) != len(args):
             raise ParamError(path, f"expected {len(args)} items, got {len(value)}")
         return tuple(_coerce(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+    if origin is dict:
+        key_tp, value_tp = typing.get_args(tp)
+        if not isinstance(value, dict):
+            raise ParamError(path, f"expected a table, got {value!r}")
+        return {_coerce(key_tp, k, path): _coerce(value_tp, v, f"{path}.{k}")
+                for k, v in value.items()}
     if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
         errors = []
         for arg in typing.get_args(tp):
@@ -100,5 +106,5 @@ def to_table(obj) -> dict:
     out = {}
     for f in dataclasses.fields(obj):
         v = getattr(obj, f.name)
-        out[f.name] = list(v) if isinstance(v, tuple) else v
+        out[f.name] = list(v) if isinstance(v, tuple) else dict(v) if isinstance(v, dict) else v
     return out

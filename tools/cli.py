@@ -26,7 +26,8 @@ PLUGIN_COMMANDS = {
     "summarize": ("summarize", "recompute summary.json from an MCAP log"),
     "trace": ("trace", "re-run one AGV's brain on its recorded inputs: why it did what it did"),
     "export": ("foxglove", "export an MCAP log that Foxglove opens (JSON channels)"),
-    "eval": ("evaluate", "batch evaluation: baseline vs improved, random suites, dropouts"),
+    "eval": ("evaluate", "batch evaluation: planners side by side on the paper, random, "
+                         "dropout and warehouse suites"),
     "inject": ("inject", "inject a fault into a running fleet"),
     "router": ("router", "run a Zenoh router (rendezvous for clients on a LAN)"),
     "secure": ("secure", "generate credentials, an ACL and per-process Zenoh configs"),
@@ -84,18 +85,20 @@ def _scenario_or_exit(arg: str, **overrides):
 
     try:
         sc = load_scenario(arg)
+        warn(sc)
+        return sc.with_overrides(**overrides)
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
-    warn(sc)
-    return sc.with_overrides(**overrides)
 
 
 def _add_kind_flags(p: argparse.ArgumentParser) -> None:
-    from world_sim.scenario import MAP_KINDS, PLANNER_KINDS, RADIO_KINDS, TRACKER_KINDS
+    from agv_agent.planner.registry import DEFAULT_PLANNER, choices_text
+    from world_sim.scenario import MAP_KINDS, RADIO_KINDS, TRACKER_KINDS
 
-    p.add_argument("--planner", choices=PLANNER_KINDS,
-                   help="DWA variant for every AGV (default: the scenario's, else improved)")
+    p.add_argument("--planner", metavar="NAME",
+                   help=f"planner for every AGV: {choices_text()} (a class in your own "
+                        f"module; default: the scenario's, else {DEFAULT_PLANNER})")
     p.add_argument("--tracker", choices=TRACKER_KINDS,
                    help="mpc: track the DWA plan with the OSQP MPC; none: drive the DWA command")
     p.add_argument("--map", choices=MAP_KINDS, dest="map_kind",

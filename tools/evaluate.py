@@ -1,14 +1,16 @@
 """Batch evaluation: many fleet runs, in parallel within the machine's cores.
 
   agv-fleet eval paper   [--seeds 0-4]          baseline vs improved on the paper's scenarios
+                         [--planners baseline,improved,orca]  ... or any planners
                          [--trackers none,mpc]  ... and/or DWA-direct vs DWA + MPC
   agv-fleet eval tracker [--seeds 0-4]          DWA-direct vs DWA + MPC (improved planner)
   agv-fleet eval random  --n 50 --agents 4-8    seeded random pillar fields, crossing goals
   agv-fleet eval dropout [--n 10]               paper + random suites with 30 % loss, blackouts
   agv-fleet eval warehouse --agents 8 [--n 5]   generated warehouse floors (seeds 0..n-1)
 
-Each writes DIR/eval_<suite>.csv (one row a run) and DIR/eval_<suite>.json (rows + the table),
-and prints the table. Every run is a real `agv-fleet run` (world + one process per AGV).
+--planners applies to every suite: each planner runs the same scenarios with the same seeds,
+and the one table has a row per scenario and planner. Each writes DIR/eval_<suite>.csv (one
+row a run) and DIR/eval_<suite>.json (rows + the table), and prints the table. Every run is a real `agv-fleet run` (world + one process per AGV).
 """
 from __future__ import annotations
 
@@ -62,8 +64,12 @@ def add_arguments(parser) -> None:
                         help="map for every run (default: the scenario's, camera)")
     parser.add_argument("--jobs", type=int, default=None,
                         help="runs at once (default: cores / 2, at least 1)")
-    parser.add_argument("--planners", default="baseline,improved",
-                        help="paper/random: planners to compare")
+    from agv_agent.planner.registry import choices_text
+
+    parser.add_argument("--planners", default=None, metavar="A,B,...",
+                        help=f"planners to compare on the same scenarios and seeds, from "
+                             f"{choices_text()} (default: baseline,improved; dropout and "
+                             f"tracker: improved)")
     parser.add_argument("--trackers", default=None,
                         help="paper: trackers to compare, e.g. none,mpc (default: the "
                              "scenario's, mpc)")
@@ -89,27 +95,41 @@ def with_settings(jobs: list[Job], settings, out: Path) -> list[Job]:
     return [dataclasses.replace(j, scenario=paths[j.scenario]) for j in jobs]
 
 
-def jobs_for(args, out: Path) -> list[Job]:
+@dataclass(frozen=True)
+class Case:
+    """One scenario and seed of a suite; every planner under test runs each case."""
+
+    scenario: str                 # built-in name or path of a TOML file
+    label: str
+    seed: int
+
+
+# the planners a suite compares when --planners is not given
+DEFAULT_PLANNERS = {"dropout": ["improved"], "tracker": ["improved"]}
+
+
+def planners_of(args) -> list[str]:
+    """--planners, or the suite's default list. Raises PlannerConfigError on a name that is
+    neither registered nor an importable module:Class."""
+    from agv_agent.planner.registry import planner_class
+
+    if getattr(args, "planners", None):
+        planners = [p.strip() for p in args.planners.split(",")]
+    else:
+        planners = DEFAULT_PLANNERS.get(args.suite, ["baseline", "improved"])
+    for p in planners:
+        planner_class(p)
+    return list(dict.fromkeys(planners))
+
+
+def cases_for(args, out: Path) -> list[Case]:
+    """The suite's scenarios and seeds, whatever the planners."""
     from world_sim.generate import random_pillars, with_dropouts
 
-    planners = args.planners.split(",")
-    jobs = []
-    if args.suite == "paper":
-        trackers = args.trackers.split(",") if getattr(args, "trackers", None) else [None]
-        for sc in PAPER:
-            for seed in _range(args.seeds):
-                for p in planners:
-                    for tr in trackers:
-                        variant = p if tr is None else f"{p}+{_TRACKER_LABEL.get(tr, tr)}"
-                        jobs.append(Job(sc, sc, seed, variant, planner=p, tracker=tr,
-                                        map=args.map_kind))
-    elif args.suite == "tracker":
-        for sc in PAPER:
-            for seed in _range(args.seeds):
-                for tr in ("none", "mpc"):
-                    jobs.append(Job(sc, sc, seed, "dwa+mpc" if tr == "mpc" else "dwa-direct",
-                                    planner="improved", tracker=tr, map=args.map_kind))
-    elif args.suite == "warehouse":
+    if args.suite in ("paper", "tracker"):
+        return [Case(sc, sc, seed) for sc in PAPER for seed in _range(args.seeds)]
+    cases = []
+    if args.suite == "warehouse":
         from world_sim.warehouse import warehouse
 
         folder = out / "scenarios_warehouse"
@@ -118,39 +138,62 @@ def jobs_for(args, out: Path) -> list[Job]:
             for seed in range(args.n if args.n is not None else 5):
                 path = folder / f"warehouse-{k}-{seed}.toml"
                 path.write_text(tomli_w.dumps(warehouse(k, seed)))
-                for p in planners:
-                    jobs.append(Job(str(path), f"warehouse {k} AGVs", seed, p, planner=p,
-                                    map=args.map_kind))
-    else:
-        n = args.n if args.n is not None else (50 if args.suite == "random" else 10)
-        lo, hi = _range(args.agents)[0], _range(args.agents)[-1]
-        folder = out / f"scenarios_{args.suite}"
-        folder.mkdir(parents=True, exist_ok=True)
-        import numpy as np
+                cases.append(Case(str(path), f"warehouse {k} AGVs", seed))
+        return cases
+    n = args.n if args.n is not None else (50 if args.suite == "random" else 10)
+    lo, hi = _range(args.agents)[0], _range(args.agents)[-1]
+    folder = out / f"scenarios_{args.suite}"
+    folder.mkdir(parents=True, exist_ok=True)
+    import numpy as np
 
-        rng = np.random.default_rng([args.seed, 3])
-        for i in range(n):
-            k = int(rng.integers(lo, hi + 1))
-            data = random_pillars(args.seed * 1000 + i, k)
-            if args.suite == "dropout":
-                data = with_dropouts(data, args.seed * 1000 + i)
-            path = folder / f"{data['name']}.toml"
-            path.write_text(tomli_w.dumps(data))
-            for p in (planners if args.suite == "random" else ["improved"]):
-                jobs.append(Job(str(path), f"random {k} AGVs", data["seed"], p, planner=p,
-                                map=args.map_kind))
+    rng = np.random.default_rng([args.seed, 3])
+    for i in range(n):
+        k = int(rng.integers(lo, hi + 1))
+        data = random_pillars(args.seed * 1000 + i, k)
         if args.suite == "dropout":
-            for sc in PAPER:
-                import tomllib
+            data = with_dropouts(data, args.seed * 1000 + i)
+        path = folder / f"{data['name']}.toml"
+        path.write_text(tomli_w.dumps(data))
+        cases.append(Case(str(path), f"random {k} AGVs", data["seed"]))
+    if args.suite == "dropout":
+        import tomllib
 
-                from world_sim.scenario import builtin_path
+        from world_sim.scenario import builtin_path
 
-                data = with_dropouts(tomllib.loads(builtin_path(sc).read_text()), args.seed)
-                path = folder / f"{sc}+dropout.toml"
-                path.write_text(tomli_w.dumps(data))
-                jobs.append(Job(str(path), sc, data.get("seed", 0), "improved",
-                                planner="improved", map=args.map_kind))
-    return jobs
+        for sc in PAPER:
+            data = with_dropouts(tomllib.loads(builtin_path(sc).read_text()), args.seed)
+            path = folder / f"{sc}+dropout.toml"
+            path.write_text(tomli_w.dumps(data))
+            cases.append(Case(str(path), sc, data.get("seed", 0)))
+    return cases
+
+
+def jobs_for(args, out: Path) -> list[Job]:
+    """Every case of the suite with every planner (same scenarios, same seeds); the tracker
+    suite and --trackers also cross them with trackers."""
+    planners = planners_of(args)
+    if args.suite == "tracker":
+        variants = [(tr, "dwa+mpc" if tr == "mpc" else "dwa-direct") for tr in ("none", "mpc")]
+        if len(planners) > 1:
+            variants = [(tr, f"{{p}}+{name}") for tr, name in variants]
+    elif getattr(args, "trackers", None) and args.suite == "paper":
+        variants = [(tr, f"{{p}}+{_TRACKER_LABEL.get(tr, tr)}")
+                    for tr in args.trackers.split(",")]
+    else:
+        variants = [(None, "{p}")]
+    return [Job(c.scenario, c.label, c.seed, name.format(p=p), planner=p, tracker=tr,
+                map=args.map_kind)
+            for c in cases_for(args, out) for p in planners for tr, name in variants]
+
+
+def load_scenario_checked(scenario: str, planners) -> None:
+    """Fails (ScenarioError) before any run when a planner cannot take the scenario's
+    [planner] table (a critic it does not have)."""
+    from world_sim.scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    for p in sorted(planners):
+        sc.with_overrides(planner=p)
 
 
 def run_job(job: Job, out: Path, index: int) -> dict:
@@ -172,6 +215,7 @@ def run_job(job: Job, out: Path, index: int) -> dict:
         row.update(
             success=s["success"], collisions=len(s["collisions"]),
             min_separation_m=s["min_separation_m"], makespan_s=s["makespan_s"],
+            efficiency=s.get("efficiency"),
             path_length_m=round(sum(a["path_length_m"] for a in agents), 3),
             tracking_error_m=_mean(a["tracking_error_mean_m"] for a in agents),
             control_effort=round(sum(a["control_effort"] or 0 for a in agents), 4),
@@ -193,12 +237,16 @@ def table(rows: list[dict]) -> list[dict]:
         ok = [r for r in rs if "success" in r]
         seps = [r["min_separation_m"] for r in ok if r["min_separation_m"] is not None]
         spans = [r["makespan_s"] for r in ok if r["makespan_s"] is not None]
+        # efficiency = makespan / its lower bound (>= 1): the worst is the largest
+        effs = [r["efficiency"] for r in ok if r.get("efficiency") is not None]
         out.append({
             "scenario": scenario, "variant": variant, "runs": len(rs),
             "success_rate": round(sum(r["success"] for r in ok) / max(1, len(rs)), 3),
             "collisions": sum(r["collisions"] for r in ok),
             "min_separation_m": round(min(seps), 3) if seps else None,
             "makespan_s_mean": round(sum(spans) / len(spans), 2) if spans else None,
+            "efficiency_mean": round(sum(effs) / len(effs), 3) if effs else None,
+            "efficiency_worst": round(max(effs), 3) if effs else None,
             "path_length_m_mean": _mean(r["path_length_m"] for r in ok),
             "tracking_error_m_mean": _mean(r["tracking_error_m"] for r in ok),
             "control_effort_mean": _mean(r["control_effort"] for r in ok),
@@ -209,7 +257,8 @@ def table(rows: list[dict]) -> list[dict]:
 
 def print_table(rows: list[dict], stream=sys.stdout) -> None:
     cols = ["scenario", "variant", "runs", "success_rate", "collisions", "min_separation_m",
-            "makespan_s_mean", "path_length_m_mean", "tracking_error_m_mean",
+            "makespan_s_mean", "efficiency_mean", "efficiency_worst", "path_length_m_mean",
+            "tracking_error_m_mean",
             "control_effort_mean"]
     widths = [max(len(c), *(len(str(r[c])) for r in rows)) for c in cols]
     print("  ".join(c.ljust(w) for c, w in zip(cols, widths)), file=stream)
@@ -220,10 +269,16 @@ def print_table(rows: list[dict], stream=sys.stdout) -> None:
 def main(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    from agv_agent.planner.registry import PlannerConfigError
     from world_sim.scenario import ScenarioError
 
     try:
         jobs = with_settings(jobs_for(args, out), args.set, out)
+        for sc in dict.fromkeys(j.scenario for j in jobs):   # each planner takes each scenario
+            load_scenario_checked(sc, {j.planner for j in jobs if j.scenario == sc})
+    except PlannerConfigError as exc:
+        print(f"error: --planners: {exc.message}", file=sys.stderr)
+        return 2
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -17,11 +17,11 @@ from pathlib import Path
 from typing import Any
 
 from agv_agent.params import ParamError, from_table, to_table
+from agv_agent.planner.registry import DEFAULT_PLANNER, PlannerConfigError, check_planner
 from agv_agent.protocol import FAULT_KINDS, valid_agent_id
 from agv_agent.robot import RobotParams
 from world_sim.geometry import Bounds, Box, Cylinder
 
-PLANNER_KINDS = ("improved", "baseline")
 TRACKER_KINDS = ("mpc", "none")
 MAP_KINDS = ("camera", "prior")
 RADIO_KINDS = ("sim", "real")
@@ -35,9 +35,10 @@ SECTIONS = {
     "camera": ("world_sim.camera", "CameraParams"),
     "localisation": ("world_sim.localisation", "FixParams"),
 }
-# Each of these sections also takes a `kind` key that selects the implementation.
-SECTION_KINDS = {"planner": PLANNER_KINDS, "tracker": TRACKER_KINDS, "mapping": MAP_KINDS}
-DEFAULT_KINDS = {"planner": "improved", "tracker": "mpc", "mapping": "camera"}
+# Each of these sections also takes a `kind` key that selects the implementation; the
+# planner's are the registry's names (agv_agent.planner.registry) or a `module:Class`.
+SECTION_KINDS = {"planner": None, "tracker": TRACKER_KINDS, "mapping": MAP_KINDS}
+DEFAULT_KINDS = {"planner": DEFAULT_PLANNER, "tracker": "mpc", "mapping": "camera"}
 
 
 class ScenarioError(ValueError):
@@ -102,13 +103,22 @@ class Scenario:
 
     def with_overrides(self, seed: int | None = None, radio: str | None = None,
                        **kinds: str | None) -> Scenario:
-        """CLI overrides (`--seed`, `--radio`, `--planner`, `--tracker`, `--map`) for all."""
+        """CLI overrides (`--seed`, `--radio`, `--planner`, `--tracker`, `--map`) for all.
+        Raises ScenarioError when the planner does not exist or cannot take an agent's
+        [planner] critics."""
         agents = []
         for a in self.agents:
             k = dict(a.kinds)
             for section, kind in kinds.items():
                 if kind is not None:
                     k[section] = kind
+            if kinds.get("planner") is not None:
+                try:
+                    check_planner(k["planner"], a.sections["planner"])
+                except PlannerConfigError as exc:
+                    where = "--planner" if exc.key == "kind" else \
+                        f"{self.source}: {a.id}: planner.{exc.key} (with --planner {k['planner']})"
+                    raise ScenarioError(f"{where}: {exc.message}") from None
             agents.append(dataclasses.replace(a, kinds=k))
         return dataclasses.replace(
             self, seed=self.seed if seed is None else seed,
@@ -158,13 +168,18 @@ def _section(source, path, name, table, base_kind, base_params):
     kind = base_kind
     if name in SECTION_KINDS and "kind" in table:
         kind = table.pop("kind")
-        if kind not in SECTION_KINDS[name]:
+        if SECTION_KINDS[name] is not None and kind not in SECTION_KINDS[name]:
             raise _err(source, f"{path}.kind",
                        f"{kind!r} is not one of {', '.join(SECTION_KINDS[name])}")
     try:
         params = from_table(section_class(name), table, path, base=base_params)
     except ParamError as exc:
         raise _err(source, exc.path, exc.message) from None
+    if name == "planner":
+        try:
+            check_planner(kind, params)
+        except PlannerConfigError as exc:
+            raise _err(source, f"{path}.{exc.key}", exc.message) from None
     return kind, params
 
 

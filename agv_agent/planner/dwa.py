@@ -8,9 +8,8 @@ import zlib
 import numpy as np
 
 from agv_agent.planner import types as T
-from agv_agent.planner.critics import (Candidates, Critic, HeadingCritic, ObstacleCritic,
-                                       VelocityCritic)
-from agv_agent.planner.multi_agv import HideCritic, ReachRegionCritic
+from agv_agent.planner.critics import Candidates, Critic
+from agv_agent.planner.dwa_critics import CRITICS, SCORED, build_critics
 from agv_agent.planner.navigation import NavigationFunction
 from agv_agent.planner.params import PlannerParams
 from agv_agent.planner.priority import PriorityRules
@@ -226,9 +225,13 @@ class BaselinePlanner(DwaPlanner):
     """The classic DWA of Section 2: heading, dist, vel; constraints eq 11 and collision."""
 
     kind = "baseline"
+    critic_names = tuple(CRITICS)
+    weighted_critics = SCORED
+    default_critics = ("heading", "dist", "vel")
 
-    def __init__(self, params: PlannerParams, robot: RobotParams):
-        super().__init__(params, robot, classic_critics(params, robot))
+    def __init__(self, params: PlannerParams, robot: RobotParams, floor=None):
+        super().__init__(params, robot, build_critics(
+            params, robot, params.critics or self.default_critics))
 
     def plan(self, ctx: T.PlanContext) -> T.Plan:
         if self.at_goal(ctx):
@@ -241,15 +244,13 @@ class ImprovedPlanner(DwaPlanner):
     the priority rules (yield at crossings, retreat from single-lane head-on conflicts)."""
 
     kind = "improved"
+    critic_names = tuple(CRITICS)
+    weighted_critics = SCORED
+    default_critics = ("heading", "dist", "vel", "hide", "agv_reach")
 
-    def __init__(self, params: PlannerParams, robot: RobotParams):
-        critics = classic_critics(params, robot, sensed_agv_discs) + [
-            HideCritic(params.hide_weight, params.hide_time, params.hide_constant,
-                       params.hide_predict_neighbours),
-            ReachRegionCritic(robot, params.reach_time, params.agv_margin, params.stale_after_s,
-                              params.yield_margin, params.stale_forget_s),
-        ]
-        super().__init__(params, robot, critics)
+    def __init__(self, params: PlannerParams, robot: RobotParams, floor=None):
+        super().__init__(params, robot, build_critics(
+            params, robot, params.critics or self.default_critics, sensed_agv_discs))
         self.rules = PriorityRules(params, robot)
         self.nav_blocked = stopped_discs
 
@@ -269,11 +270,8 @@ class ImprovedPlanner(DwaPlanner):
 
 
 def classic_critics(params: PlannerParams, robot: RobotParams, extra_discs=None) -> list[Critic]:
-    return [HeadingCritic(params.heading_weight, robot, params.turn_distance),
-            ObstacleCritic(params.dist_weight, robot, params.dist_cap, params.safety_margin,
-                           params.recovery_horizon_steps, params.dist_mode,
-                           extra_discs=extra_discs),
-            VelocityCritic(params.velocity_weight)]
+    """heading, dist, vel (eq 13) with the [planner] weights."""
+    return build_critics(params, robot, ("heading", "dist", "vel"), extra_discs)
 
 
 def discs(neighbours) -> np.ndarray:
@@ -310,11 +308,9 @@ def goal_distance(ctx: T.PlanContext) -> float:
 
 
 def make_planner(kind: str, params: PlannerParams | None = None,
-                 robot: RobotParams | None = None):
-    """kind: "baseline" (classic DWA, eq 9-13) or "improved" (multi-AGV DWA, Section 4)."""
-    params = params or PlannerParams()
-    robot = robot or RobotParams()
-    planners = {"baseline": BaselinePlanner, "improved": ImprovedPlanner}
-    if kind not in planners:
-        raise ValueError(f"unknown planner kind {kind!r}; expected one of {sorted(planners)}")
-    return planners[kind](params, robot)
+                 robot: RobotParams | None = None, floor=None):
+    """A planner by registry name ("baseline", "improved", "orca") or `module:Class`
+    (agv_agent.planner.registry). Raises registry.PlannerConfigError on a bad kind."""
+    from agv_agent.planner import registry
+
+    return registry.make(kind, params or PlannerParams(), robot or RobotParams(), floor)

@@ -1,7 +1,7 @@
 """The planner's tunables: one frozen dataclass, mapped from the scenario's `[planner]` table."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 
 @dataclass(frozen=True)
@@ -14,11 +14,11 @@ class PlannerParams:
     replan_every: int = 1            # plan every n-th control cycle; the MPC tracks the last
                                      #   plan in between (2 for big fleets on few cores)
 
-    # --- evaluation function weights (eq 13 / eq 16, paper values) ------------------------------
-    heading_weight: float = 0.5      # alpha
-    dist_weight: float = 0.2         # beta
-    velocity_weight: float = 0.1     # gamma
-    hide_weight: float = 0.2         # lambda (improved planner only)
+    # --- DWA critics and their weights (eq 13 / eq 16; planner/dwa_critics.py) -----------------
+    critics: tuple[str, ...] = ()    # by name, in order; () = the planner's own list (the paper's)
+    weights: dict[str, float] = field(default_factory=dict)   # critic -> weight; a critic not
+                                     #   named keeps the paper's (heading 0.5 alpha, dist 0.2
+                                     #   beta, vel 0.1 gamma, hide 0.2 lambda)
     dist_cap: float = 2.0            # D: dist value when no obstacle is on the arc [m]
     dist_mode: str = "arc"           # "arc": free path length on the arc; "clearance": min gap
     hide_constant: float = 10.0      # H: hide value when no AGV is within r_c [m]
@@ -77,7 +77,24 @@ class PlannerParams:
     yield_timeout_s: float = 25.0    # give up waiting/retreating for one neighbour after this [s]
     priority_cooldown_s: float = 5.0 # ...and ignore that conflict for this long [s]
 
+    # --- ORCA planner (planner/orca.py) ----------------------------------------------------------
+    orca_time_horizon: float = 2.0   # tau of the velocity obstacles of other AGVs [s]
+    orca_time_horizon_obst: float = 1.0   # ... of static obstacles [s]
+    orca_neighbour_dist: float = 6.0 # other AGVs farther than this are left out [m]
+    orca_max_neighbours: int = 10    # at most this many other AGVs, the nearest
+    orca_turn_time: float = 0.4      # (v, w) rule: turn towards the holonomic velocity's
+                                     #   heading in this time, w = error / turn_time [s]
+    orca_polygon_sides: int = 16     # a pillar as a polygon of this many sides (circumscribed)
+
     def __post_init__(self):
+        if any(not w >= 0.0 for w in self.weights.values()):
+            raise ValueError("planner weights must be >= 0")
+        if not (self.orca_time_horizon > 0 and self.orca_time_horizon_obst > 0
+                and self.orca_turn_time > 0 and self.orca_neighbour_dist >= 0):
+            raise ValueError("planner orca_time_horizon, orca_time_horizon_obst and "
+                             "orca_turn_time must be > 0, orca_neighbour_dist >= 0")
+        if self.orca_max_neighbours < 0 or self.orca_polygon_sides < 3:
+            raise ValueError("planner orca_max_neighbours must be >= 0, orca_polygon_sides >= 3")
         if not (isinstance(self.replan_every, int) and 1 <= self.replan_every <= 5):
             raise ValueError("planner replan_every must be an integer from 1 to 5 (control "
                              "cycles per plan; the rollout must outlast the wait)")

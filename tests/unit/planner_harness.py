@@ -18,8 +18,10 @@ import numpy as np
 from agv_agent.mapping.grid import DistanceField
 from agv_agent.planner import PlannerParams, make_planner
 from agv_agent.planner import types as T
+from agv_agent.planner.registry import FloorPlan
 from agv_agent.robot import RobotParams, unicycle_step
 from world_sim.geometry import Bounds, Box, Cylinder, obstacle_gap, rasterize
+from world_sim.scenario import obstacle_table
 
 
 @dataclass
@@ -159,7 +161,9 @@ def simulate(scn: Scenario, kind: str, params: PlannerParams | None = None, dt: 
             yaw = math.atan2(a.goal[1] - a.start[1], a.goal[0] - a.start[0])
             pose.append(np.array([a.start[0], a.start[1], yaw]))
     vel = [(0.0, 0.0)] * n
-    planners = [make_planner(kind, params, a.robot) for a in scn.agents]
+    floor = FloorPlan((scn.bounds.xmin, scn.bounds.ymin, scn.bounds.xmax, scn.bounds.ymax),
+                      tuple(obstacle_table(o) for o in scn.obstacles), "prior")
+    planners = [make_planner(kind, params, a.robot, floor) for a in scn.agents]
     last = [None] * n                  # previous cycle's published state (one-cycle delay)
     reached = {a.id: None for a in scn.agents}
     modes = {a.id: set() for a in scn.agents}

@@ -355,7 +355,7 @@ def test_obstacle_clearance_is_a_lower_bound_at_a_box_corner():
     box = Box((0.0, 0.0), (2.0, 2.0))                  # corner (1, 1) on a cell boundary
     fld = field_of([box])
     params = PlannerParams()
-    crit = ObstacleCritic(params.dist_weight, ROBOT, params.dist_cap, params.safety_margin,
+    crit = ObstacleCritic(0.2, ROBOT, params.dist_cap, params.safety_margin,
                           params.recovery_horizon_steps)
     # samples from a pose beside the corner, sweeping past it in every direction
     pose = np.array([1.0 + 0.45 / math.sqrt(2), 1.0 + 0.45 / math.sqrt(2), -math.pi / 2])

@@ -8,7 +8,9 @@ from pathlib import Path
 
 def add_arguments(parser) -> None:
     parser.add_argument("--scenario", default="paper-random", help="default: paper-random")
-    parser.add_argument("--planner", default=None, choices=("improved", "baseline"))
+    from agv_agent.planner.registry import choices_text
+
+    parser.add_argument("--planner", default=None, metavar="NAME", help=choices_text())
     parser.add_argument("--map", dest="map_kind", default=None, choices=("camera", "prior"))
     parser.add_argument("--tracker", default=None, choices=("mpc", "none"))
     parser.add_argument("--repeats", type=int, default=3, help="runs; the median is reported")

@@ -1,6 +1,6 @@
 """Benchmark: time one planner cycle (plan()) on a representative paper-random context.
 
-`agv-fleet bench planner [--neighbours N] [--cycles C] [--kind improved|baseline]` prints JSON
+`agv-fleet bench planner [--neighbours N] [--cycles C] [--kind NAME]` prints JSON
 with p50_ms / p99_ms over the cycles (one core, this process), samples, steps and neighbours.
 """
 from __future__ import annotations
@@ -13,6 +13,7 @@ import numpy as np
 from agv_agent.mapping.grid import DistanceField
 from agv_agent.planner import PlannerParams, make_planner
 from agv_agent.planner import types as T
+from agv_agent.planner.registry import FloorPlan
 from agv_agent.planner.window import dynamic_window
 from agv_agent.robot import RobotParams
 from world_sim.geometry import Bounds, Cylinder, rasterize
@@ -23,7 +24,10 @@ PILLARS = [(0, 2), (2, 4), (2, 5), (4, 2), (5, 4), (5, 6), (5, 9), (7, 9), (8, 8
 def add_arguments(parser) -> None:
     parser.add_argument("--neighbours", type=int, default=0, help="AGVs around the planning one")
     parser.add_argument("--cycles", type=int, default=300, help="timed plan() calls")
-    parser.add_argument("--kind", default="improved", choices=["improved", "baseline"])
+    from agv_agent.planner.registry import names
+
+    parser.add_argument("--kind", default="improved", choices=names(),
+                        help="a registered planner (default improved)")
     parser.add_argument("--seed", type=int, default=0)
 
 
@@ -49,7 +53,9 @@ def run(args) -> dict:
     rng = np.random.default_rng(args.seed)
     robot = RobotParams()
     params = PlannerParams()
-    planner = make_planner(args.kind, params, robot)
+    planner = make_planner(args.kind, params, robot, FloorPlan(
+        (-2.0, -2.0, 12.0, 12.0), tuple({"type": "cylinder", "center": list(c), "radius": 0.5}
+                                        for c in PILLARS), "prior"))
     ctx = context(rng, args.neighbours, robot, 0.0)
     planner.plan(ctx)                                   # warm-up (builds the cost-to-go)
     times = []

@@ -1,0 +1,52 @@
+"""The DWA critics by name, each with its paper weight: what the [planner] table's `critics`
+and `weights` keys select (as Nav2 DWB loads critics by name, each with its `<name>.scale`).
+
+    [planner]
+    critics = ["heading", "dist", "vel", "hide", "agv_reach"]   # the improved planner's
+    weights = { heading = 0.5, dist = 0.2, vel = 0.1, hide = 0.2 } # eq 16, the defaults
+
+`agv_reach` is a constraint (the V_d reachable regions of close neighbours): it has no score
+and takes no weight.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+from agv_agent.planner.critics import Critic, HeadingCritic, ObstacleCritic, VelocityCritic
+from agv_agent.planner.multi_agv import HideCritic, ReachRegionCritic
+
+
+@dataclass(frozen=True)
+class CriticSpec:
+    weight: float | None     # the paper's weight (eq 13 / 16); None: a constraint, no score
+    build: Callable          # (params, robot, weight, agv_discs) -> Critic
+
+
+def _dist(p, robot, weight, agv_discs):
+    return ObstacleCritic(weight, robot, p.dist_cap, p.safety_margin, p.recovery_horizon_steps,
+                          p.dist_mode, extra_discs=agv_discs)
+
+
+CRITICS = {
+    "heading": CriticSpec(0.5, lambda p, robot, weight, _: HeadingCritic(
+        weight, robot, p.turn_distance)),
+    "dist": CriticSpec(0.2, _dist),
+    "vel": CriticSpec(0.1, lambda p, robot, weight, _: VelocityCritic(weight)),
+    "hide": CriticSpec(0.2, lambda p, robot, weight, _: HideCritic(
+        weight, p.hide_time, p.hide_constant, p.hide_predict_neighbours)),
+    "agv_reach": CriticSpec(None, lambda p, robot, weight, _: ReachRegionCritic(
+        robot, p.reach_time, p.agv_margin, p.stale_after_s, p.yield_margin, p.stale_forget_s)),
+}
+SCORED = tuple(name for name, spec in CRITICS.items() if spec.weight is not None)
+
+
+def weight_of(params, name: str) -> float:
+    """The [planner] weights entry for a critic, else its paper weight."""
+    return float(params.weights.get(name, CRITICS[name].weight or 0.0))
+
+
+def build_critics(params, robot, names, agv_discs=None) -> list[Critic]:
+    """The named critics in the given order (the order the core sums their scores in).
+    agv_discs(ctx) -> (N, 3): other AGVs the `dist` critic treats as obstacles, or None."""
+    return [CRITICS[n].build(params, robot, weight_of(params, n), agv_discs) for n in names]
