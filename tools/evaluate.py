@@ -10,7 +10,8 @@
 
 --planners applies to every suite: each planner runs the same scenarios with the same seeds,
 and the one table has a row per scenario and planner. Each writes DIR/eval_<suite>.csv (one
-row a run) and DIR/eval_<suite>.json (rows + the table), and prints the table. Every run is a real `agv-fleet run` (world + one process per AGV).
+row a run) and DIR/eval_<suite>.json (rows + the table), and prints the table. Every run is
+a real `agv-fleet run` (world + one process per AGV).
 """
 from __future__ import annotations
 

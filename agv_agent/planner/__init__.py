@@ -2,7 +2,8 @@
 one (Section 4, eq 16-17, V_d exchange, priority rules).
 
     from agv_agent.planner import make_planner, PlannerParams
-    planner = make_planner("improved", PlannerParams(), robot)   # or "baseline"
+    planner = make_planner("improved", PlannerParams(), robot)   # any registry name, or
+                                                                 # "module:Class" (registry.py)
     plan = planner.plan(ctx)                                     # once per control cycle
 
 Structure (Nav2 DWB style): `window.py` samples V_m ∩ V_d (eq 9-10); `dwa.DwaCore` rolls the

@@ -33,8 +33,12 @@ from agv_agent.planner.dwa import goal_distance, heard_recently
 from agv_agent.planner.holonomic import track
 from agv_agent.planner.navigation import NavigationFunction
 from agv_agent.planner.params import PlannerParams
-from agv_agent.planner.polygons import (bounds_polygon, disc_polygon, occupancy_polygons,
-                                        table_polygons)
+from agv_agent.planner.polygons import (
+    bounds_polygon,
+    disc_polygon,
+    occupancy_polygons,
+    table_polygons,
+)
 from agv_agent.planner.priority import PASSIVE
 from agv_agent.planner.window import dynamic_window
 from agv_agent.robot import RobotParams
@@ -63,7 +67,7 @@ class OrcaPlanner:
     kind = "orca"
 
     def __init__(self, params: PlannerParams, robot: RobotParams, floor):
-        import pyrvo     # only agents that run ORCA load it
+        import pyrvo  # only agents that run ORCA load it
 
         self._rvo = pyrvo
         self.p = params

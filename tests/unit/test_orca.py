@@ -10,8 +10,12 @@ from agv_agent.planner import PlannerParams, make_planner
 from agv_agent.planner import types as T
 from agv_agent.planner.holonomic import speed_within, track, unicycle_command
 from agv_agent.planner.orca import neighbour_estimate
-from agv_agent.planner.polygons import (bounds_polygon, occupancy_polygons, signed_area,
-                                        table_polygons)
+from agv_agent.planner.polygons import (
+    bounds_polygon,
+    occupancy_polygons,
+    signed_area,
+    table_polygons,
+)
 from agv_agent.planner.registry import FloorPlan
 from agv_agent.robot import RobotParams
 from world_sim.geometry import Bounds, Box, Cylinder

@@ -1,11 +1,11 @@
 """The planner registry: names in one place, critics and weights as data, user planners given
 as module:Class, and bad input named with its key and the choices."""
-import math
 import subprocess
 import sys
 import textwrap
 
 import numpy as np
+import planner_harness as H
 import pytest
 
 from agv_agent.brain import AgentBrain
@@ -13,9 +13,7 @@ from agv_agent.planner import PlannerParams, make_planner, registry
 from agv_agent.planner import types as T
 from agv_agent.planner.dwa_critics import CRITICS
 from agv_agent.planner.orca import OrcaPlanner
-from agv_agent.robot import RobotParams
-from world_sim.scenario import ScenarioError, agent_config, load_scenario, parse_scenario
-import planner_harness as H
+from world_sim.scenario import ScenarioError, agent_config, load_scenario
 
 USER_PLANNER = textwrap.dedent('''
     """A user's planner, outside the project: drive at the goal, turn while driving."""
