@@ -33,12 +33,8 @@ from agv_agent.planner.dwa import goal_distance, heard_recently
 from agv_agent.planner.holonomic import track
 from agv_agent.planner.navigation import NavigationFunction
 from agv_agent.planner.params import PlannerParams
-from agv_agent.planner.polygons import (
-    bounds_polygon,
-    disc_polygon,
-    occupancy_polygons,
-    table_polygons,
-)
+from agv_agent.planner.polygons import (bounds_polygon, disc_polygon, occupancy_polygons,
+                                        table_polygons)
 from agv_agent.planner.priority import PASSIVE
 from agv_agent.planner.window import dynamic_window
 from agv_agent.robot import RobotParams
