@@ -18,3 +18,20 @@ def test_eval_paper_compares_trackers_when_asked(tmp_path):
                                                       ("improved+mpc", "mpc")}
     plain = evaluate.jobs_for(_args("paper", "--seeds", "0-0"), tmp_path)
     assert {(j.variant, j.tracker) for j in plain} == {("baseline", None), ("improved", None)}
+
+
+def test_every_suite_runs_each_planner_on_the_same_scenarios_and_seeds(tmp_path):
+    for suite, extra in (("paper", ["--seeds", "0-1"]), ("random", ["--n", "2"]),
+                         ("dropout", ["--n", "1"]), ("warehouse", ["--agents", "2", "--n", "1"])):
+        jobs = evaluate.jobs_for(_args(suite, "--planners", "baseline,improved,orca", *extra),
+                                 tmp_path / suite)
+        by_planner = {}
+        for j in jobs:
+            by_planner.setdefault(j.planner, []).append((j.scenario, j.label, j.seed))
+        assert set(by_planner) == {"baseline", "improved", "orca"}, suite
+        cases = by_planner["baseline"]
+        assert cases and all(v == cases for v in by_planner.values()), suite
+        assert {j.variant for j in jobs} == {"baseline", "improved", "orca"}
+    # without --planners a suite keeps its own default
+    assert {j.planner for j in evaluate.jobs_for(_args("dropout", "--n", "1"), tmp_path)} == {
+        "improved"}
