@@ -59,24 +59,28 @@ def table_polygons(tables, sides: int = 16) -> list[np.ndarray]:
 
 def occupancy_polygons(occupied: np.ndarray, origin, resolution: float,
                        tolerance: float | None = None) -> list[np.ndarray]:
-    """The contours of the occupied cells (rows are y) as polygons that keep every occupied
-    cell on their solid side: outer boundaries counter-clockwise, the boundaries of free holes
-    inside occupied regions (a room walled all round) clockwise. The mask is grown by one
-    cell first, so a contour through the grown cells' centres runs half a cell beyond the
-    occupied cells' edges (and a lone cell becomes a square, never a degenerate contour).
-    Simplified to within `tolerance` [m] (default a quarter cell, inside that half cell)."""
+    """The contours of the occupied cells (rows are y) as polygons through the centres of
+    their boundary cells: outer boundaries counter-clockwise, the boundaries of free holes
+    inside occupied regions (a room walled all round) clockwise. A contour runs half a cell
+    inside the occupied cells' edge, which lies up to half a cell beyond the obstacle itself
+    (the map marks a cell its surface enters), so it is the obstacle's surface within half a
+    cell; the planner's safety margin covers that. (Grown by a cell instead, the contours of
+    the 1 m arms of crossroad-single-lane left an AGV of radius 0.4 and its 5 cm margin no
+    room, and it never left its start.) A lone cell or a one-cell line becomes a point or a
+    segment: it is kept as the rectangle its cells cover. Simplified to within `tolerance` [m]
+    (default a quarter cell)."""
     occ = np.ascontiguousarray(occupied, dtype=np.uint8)
     if not occ.any():
         return []
-    grown = cv2.dilate(occ, np.ones((3, 3), np.uint8))
-    contours, hierarchy = cv2.findContours(grown, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    contours, hierarchy = cv2.findContours(occ, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
     eps = (0.25 * resolution if tolerance is None else tolerance) / resolution
     out = []
     for c, (_, _, _, parent) in zip(contours, hierarchy[0]):
-        c = cv2.approxPolyDP(c, eps, True).reshape(-1, 2).astype(float)
-        if len(c) < 3:
-            continue
-        pts = counter_clockwise(np.stack([origin[0] + (c[:, 0] + 0.5) * resolution,
-                                          origin[1] + (c[:, 1] + 0.5) * resolution], axis=1))
+        pts = cv2.approxPolyDP(c, eps, True).reshape(-1, 2).astype(float)
+        if len(pts) < 3 or abs(signed_area(pts)) < 0.5:
+            (cx, cy), (w, h), angle = cv2.minAreaRect(c)     # grown by a cell: its cells' extent
+            pts = cv2.boxPoints(((cx, cy), (w + 1.0, h + 1.0), angle)).astype(float)
+        pts = counter_clockwise(np.stack([origin[0] + (pts[:, 0] + 0.5) * resolution,
+                                          origin[1] + (pts[:, 1] + 0.5) * resolution], axis=1))
         out.append(pts if parent < 0 else pts[::-1].copy())
     return out

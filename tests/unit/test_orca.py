@@ -79,7 +79,7 @@ def test_floor_plan_polygons_hold_the_obstacles_and_run_counter_clockwise():
     assert np.allclose(sorted(map(tuple, polys[1])), sorted(map(tuple, box.corners())))
 
 
-def test_map_polygons_hold_every_occupied_cell_and_leave_a_walled_room_free():
+def test_map_polygons_follow_the_occupied_cells_and_leave_a_walled_room_free():
     res = 0.1
     occ = np.zeros((60, 60), bool)
     occ[10:50, 10] = occ[10:50, 49] = occ[10, 10:50] = occ[49, 10:50] = True   # a room
@@ -89,12 +89,25 @@ def test_map_polygons_hold_every_occupied_cell_and_leave_a_walled_room_free():
     outer = [p for p in polys if signed_area(p) > 0]
     holes = [p for p in polys if signed_area(p) < 0]
     assert len(outer) == 3 and len(holes) == 1
-    # solid where an odd number of contours hold a point (room wall: 1; crate: room, hole,
-    # crate = 3), free where an even number (the room's floor: its outer contour and its hole)
+    # solid where an odd number of contours hold a point (crate: room, hole, crate = 3), free
+    # where an even number (the room's floor: its outer contour and its hole); the contours
+    # run through the boundary cells' centres, within a quarter cell (the simplification)
     rows, cols = np.nonzero(occ)
     centres = np.stack([(cols + 0.5) * res, (rows + 0.5) * res], axis=1)
-    assert np.all(_solid(polys, centres))
+    assert np.all(_solid(polys, centres) | (_edge_distance(polys, centres) <= 0.25 * res + 1e-9))
+    lone = [p for p in polys if np.allclose(p.mean(axis=0), (5.55, 0.55))]
+    assert len(lone) == 1 and abs(signed_area(lone[0])) == pytest.approx(res * res)
     assert not _solid(polys, np.array([[2.5, 2.5], [1.5, 4.0], [5.8, 1.0]])).any()
+
+
+def _edge_distance(polys, pts):
+    best = np.full(len(pts), np.inf)
+    for p in polys:
+        for a, b in zip(p, np.roll(p, -1, axis=0)):
+            ab = b - a
+            t = np.clip(((pts - a) @ ab) / max(float(ab @ ab), 1e-300), 0.0, 1.0)
+            best = np.minimum(best, np.hypot(*(pts - a - t[:, None] * ab).T))
+    return best
 
 
 def _solid(polys, pts):
