@@ -87,8 +87,9 @@ class PlannerParams:
     orca_polygon_sides: int = 16     # a pillar as a polygon of this many sides (circumscribed)
 
     def __post_init__(self):
-        if any(not w >= 0.0 for w in self.weights.values()):
-            raise ValueError("planner weights must be >= 0")
+        for name, w in self.weights.items():
+            if not w >= 0.0:
+                raise ValueError(f"weights.{name} must be >= 0, got {w}")
         if not (self.orca_time_horizon > 0 and self.orca_time_horizon_obst > 0
                 and self.orca_turn_time > 0 and self.orca_neighbour_dist >= 0):
             raise ValueError("planner orca_time_horizon, orca_time_horizon_obst and "

@@ -137,6 +137,8 @@ def test_a_user_planner_from_its_own_module_drives_the_agent(user_module, tmp_pa
      ["choices: heading, dist, vel, hide"]),
     ('[planner]\nkind = "orca"\ncritics = ["heading"]', "planner.critics[0]",
      ["takes no critics"]),
+    ('[planner]\nweights = { hide = -0.2 }', "planner", ["weights.hide must be >= 0"]),
+    ('[planner]\nweights = { hide = "high" }', "planner.weights.hide", ["expected a number"]),
 ])
 def test_bad_planner_input_names_the_key_and_the_choices(tmp_path, table, key, words):
     path = scenario(tmp_path, table)
