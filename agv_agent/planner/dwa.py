@@ -269,11 +269,6 @@ class ImprovedPlanner(DwaPlanner):
         return self.drive(ctx, ctx.goal, decision.v_cap, decision.mode)
 
 
-def classic_critics(params: PlannerParams, robot: RobotParams, extra_discs=None) -> list[Critic]:
-    """heading, dist, vel (eq 13) with the [planner] weights."""
-    return build_critics(params, robot, ("heading", "dist", "vel"), extra_discs)
-
-
 def discs(neighbours) -> np.ndarray:
     """Neighbours as discs (N, 3): x, y, radius."""
     return np.asarray([(nb.pose[0], nb.pose[1], nb.radius) for nb in neighbours],
