@@ -16,8 +16,8 @@ RVO2's own) from what this AGV knows and asks it for one velocity:
   polygons, boxes, the world's edge), or the contours of the occupied cells of the AGV's own
   2D map (`--map camera`), rebuilt when the map changes;
 - the preferred velocity towards the carrot of the same navigation cost-to-go the DWA's
-  heading critic aims at (navigation.py), at v_max capped by sqrt(2 a d_goal) so it stops at
-  the goal: ORCA and the DWAs share the global guidance and differ in the local decision.
+  heading critic aims at (navigation.py), at v_max capped by sqrt(2 a d_goal) so it stops on
+  the goal point: ORCA and the DWAs share the global guidance and differ in the local decision.
 The velocity RVO2 picks becomes (v, w) by holonomic.py's rule; the plan's trajectory is that
 rule's rollout, which the agent's MPC tracks as it tracks a DWA's.
 """
@@ -80,6 +80,7 @@ class OrcaPlanner:
         self.sim = None
         self.sim_key = None             # (map, passive neighbours) the simulator was built for
         self.stalls = 0
+        self.arrived = False
 
     # -------------------------------------------------------------- obstacles
     def static_polygons(self, field) -> list[np.ndarray]:
@@ -125,8 +126,7 @@ class OrcaPlanner:
         n = float(np.hypot(*d))
         if n < 1e-9:
             return np.zeros(2)
-        speed = min(self.robot.v_max, math.sqrt(2.0 * self.p.goal_decel * max(
-            goal_distance(ctx) - 0.5 * self.robot.goal_tolerance, 0.0)))
+        speed = min(self.robot.v_max, math.sqrt(2.0 * self.p.goal_decel * goal_distance(ctx)))
         return d / n * speed
 
     def stop_plan(self, ctx: T.PlanContext, mode: str) -> T.Plan:
@@ -134,8 +134,16 @@ class OrcaPlanner:
         path = np.repeat(np.asarray(ctx.pose, float)[None, :], self.p.horizon_steps, 0)
         return T.Plan(v=0.0, w=0.0, trajectory=path, mode=mode, vd=vd)
 
+    def at_goal(self, ctx: T.PlanContext) -> bool:
+        """Arrival as the DWAs have it, and final: within half the goal tolerance, or stopped
+        within all of it."""
+        d, tol = goal_distance(ctx), self.robot.goal_tolerance
+        if d <= 0.5 * tol or (d <= tol and abs(ctx.v) < 0.05):
+            self.arrived = True
+        return self.arrived
+
     def plan(self, ctx: T.PlanContext) -> T.Plan:
-        if goal_distance(ctx) <= self.robot.goal_tolerance:
+        if self.at_goal(ctx):
             return self.stop_plan(ctx, T.ARRIVED)
         heard = heard_recently(ctx.neighbours, self.p.stale_forget_s)
         passive = [nb for nb in heard if nb.mode in PASSIVE]
