@@ -94,7 +94,7 @@ def test_sigint_to_the_launcher_leaves_no_child_process(tmp_path):
 @pytest.mark.parametrize("args, needle", [
     (["run", "no-such-scenario", "--out", "x"], "no such file or built-in"),
     (["run", "pillar", "--out", "x", "--bogus-flag"], "unrecognized arguments"),
-    (["run", "pillar", "--out", "x", "--planner", "magic"], "invalid choice"),
+    (["run", "pillar", "--out", "x", "--planner", "magic"], "unknown planner 'magic'"),
 ])
 def test_bad_input_exits_2_with_one_clear_line(args, needle):
     p = run(*args, timeout=60)
