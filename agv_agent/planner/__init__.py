@@ -72,7 +72,17 @@ Deviations from the paper, and why:
   a path grazing pillars at the bare radius led the DWA (which keeps `safety_margin`) into
   corners where every sample towards the carrot was illegal and it stood still.
 """
-from agv_agent.planner.dwa import BaselinePlanner, DwaCore, ImprovedPlanner, make_planner
-from agv_agent.planner.params import PlannerParams
+import importlib
 
-__all__ = ["make_planner", "PlannerParams", "BaselinePlanner", "ImprovedPlanner", "DwaCore"]
+# name -> the module that defines it, imported on first use: the registry and the params are
+# read by every command's parser and the scenario loader, which need no planner code (loading
+# dwa.py and its compiled kernels up front cost each `agv-fleet` command 1.7 s)
+_EXPORTS = {"make_planner": "dwa", "BaselinePlanner": "dwa", "ImprovedPlanner": "dwa",
+            "DwaCore": "dwa", "PlannerParams": "params"}
+__all__ = list(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f"agv_agent.planner.{_EXPORTS[name]}"), name)
+    raise AttributeError(f"module 'agv_agent.planner' has no attribute {name!r}")
