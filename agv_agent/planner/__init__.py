@@ -2,7 +2,8 @@
 one (Section 4, eq 16-17, V_d exchange, priority rules).
 
     from agv_agent.planner import make_planner, PlannerParams
-    planner = make_planner("improved", PlannerParams(), robot)   # or "baseline"
+    planner = make_planner("improved", PlannerParams(), robot)   # any registry name, or
+                                                                 # "module:Class" (registry.py)
     plan = planner.plan(ctx)                                     # once per control cycle
 
 Structure (Nav2 DWB style): `window.py` samples V_m ∩ V_d (eq 9-10); `dwa.DwaCore` rolls the
@@ -71,7 +72,17 @@ Deviations from the paper, and why:
   a path grazing pillars at the bare radius led the DWA (which keeps `safety_margin`) into
   corners where every sample towards the carrot was illegal and it stood still.
 """
-from agv_agent.planner.dwa import BaselinePlanner, DwaCore, ImprovedPlanner, make_planner
-from agv_agent.planner.params import PlannerParams
+import importlib
 
-__all__ = ["make_planner", "PlannerParams", "BaselinePlanner", "ImprovedPlanner", "DwaCore"]
+# name -> the module that defines it, imported on first use: the registry and the params are
+# read by every command's parser and the scenario loader, which need no planner code (loading
+# dwa.py and its compiled kernels up front cost each `agv-fleet` command 1.7 s)
+_EXPORTS = {"make_planner": "dwa", "BaselinePlanner": "dwa", "ImprovedPlanner": "dwa",
+            "DwaCore": "dwa", "PlannerParams": "params"}
+__all__ = list(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f"agv_agent.planner.{_EXPORTS[name]}"), name)
+    raise AttributeError(f"module 'agv_agent.planner' has no attribute {name!r}")
