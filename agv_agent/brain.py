@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from agv_agent.mapping.grid import DistanceField
+from agv_agent.mapping.prior import Bounds, prior_field
 from agv_agent.odometry import Odometry
 from agv_agent.params import from_table
 from agv_agent.planner import PlannerParams, make_planner
@@ -23,10 +23,7 @@ from agv_agent.planner.window import dynamic_window
 from agv_agent.robot import RobotParams
 from agv_agent.samples import Samples
 from agv_agent.tracker import MpcParams, MpcTracker, control_effort, pad_reference
-from world_sim.geometry import Bounds, rasterize
-from world_sim.scenario import obstacles_from_tables
 
-PRIOR_RESOLUTION = 0.05          # m; the prior map's grid
 STAGES = ("map", "plan", "track", "step")   # per-stage CPU counters; "step" is the whole step
 RUN_SAMPLES = 100_000            # timing samples kept per series: a 2.8 h run at 10 Hz
 
@@ -88,7 +85,6 @@ class AgentBrain:
         self.odometry = Odometry(self.robot, np.array(a["start"], dtype=float), dt=self.dt)
         self.fix_weight = 0.3
         self.bounds = Bounds(*world["bounds"])
-        obstacles = obstacles_from_tables(world["obstacles"])
         self.mapper = None
         if self.kinds["mapping"] == "camera":
             from agv_agent.mapping.camera_mapper import CameraMapper, MapParams
@@ -97,8 +93,7 @@ class AgentBrain:
                                        self.bounds, self.robot.radius)
             self.field = self.mapper.field()
         else:  # the floor plan, as a warehouse AGV is given it: static obstacles only
-            occ, origin = rasterize(obstacles, self.bounds, PRIOR_RESOLUTION)
-            self.field = DistanceField.from_occupancy(occ, origin, PRIOR_RESOLUTION)
+            self.field = prior_field(world["bounds"], world["obstacles"])
         self.u_prev = np.zeros(2)
         self.prev_ref = None
         self.counters = Counters()

@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from agv_agent.mapping.prior import Bounds  # noqa: F401  (the floor's edges, shared with agents)
+
 
 @dataclass(frozen=True)
 class Cylinder:
@@ -51,19 +53,6 @@ class Box:
         local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
         rot = np.array([[c, -s], [s, c]])
         return local @ rot.T + np.asarray(self.center)
-
-
-@dataclass(frozen=True)
-class Bounds:
-    xmin: float
-    ymin: float
-    xmax: float
-    ymax: float
-
-    def gap(self, x, y, r):
-        """Surface gap from discs to the walls; outside the rectangle is solid."""
-        x, y = np.asarray(x), np.asarray(y)
-        return np.minimum.reduce([x - self.xmin, self.xmax - x, y - self.ymin, self.ymax - y]) - r
 
 
 Obstacle = Cylinder | Box

@@ -22,6 +22,9 @@ class DistanceField:
     resolution: float
     dist: np.ndarray
     occupied: np.ndarray  # bool (H, W): the occupancy the field was built from
+    # how much nearer than the (bilinear) field an obstacle surface can be [m]; None: half a
+    # cell diagonal, for a field measured to occupied cells (an obstacle may fill its cell)
+    error: float | None = field(default=None, compare=False)
     _edge_padded: np.ndarray | None = field(default=None, init=False, repr=False,
                                             compare=False)
 

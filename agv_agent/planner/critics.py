@@ -73,9 +73,11 @@ def field_lookup(field, x, y):
 
 
 def map_cell_error(field) -> float:
-    """How much nearer than `field_lookup` says an obstacle surface can be [m]: half a cell
-    diagonal (the field runs between cell centres; an occupied cell may be full to its edge)."""
-    return field.resolution * _HALF_DIAG
+    """How much nearer than `field_lookup` says an obstacle surface can be [m]: the field's
+    own figure, else half a cell diagonal (a field measured between cell centres, where an
+    occupied cell may be full to its edge)."""
+    error = getattr(field, "error", None)
+    return field.resolution * _HALF_DIAG if error is None else float(error)
 
 
 class HeadingCritic(Critic):
@@ -178,7 +180,9 @@ class ObstacleCritic(Critic):
         # the margin: the slack is granted anew every cycle, so without the floor the AGV
         # sinks in step by step. Deeper than the floor (pushed in): only not deeper than now.
         floor = -0.5 * self.margin
-        if here >= floor:
+        self.here = here
+        self.deep = here < floor
+        if not self.deep:
             self.limit = min(0.0, max(here - 0.01, floor))
         else:
             self.limit = here - 0.002
@@ -231,8 +235,16 @@ class ObstacleCritic(Critic):
         # whole rollout clear of obstacles, as well, kept fast samples out of every bend and
         # lane). The command acts for a period and the next plan's way bends a little
         # differently: the bound keeps a reaction time and a share of the braking in hand.
-        return {"admissible": ~admissible(cand.v, cand.w, self.dist, self.robot,
-                                          self.brake_share, self.reaction_s)}
+        out = {"admissible": ~admissible(cand.v, cand.w, self.dist, self.robot,
+                                         self.brake_share, self.reaction_s)}
+        if self.deep:
+            # pushed in below the floor: nothing that comes closer in the period it acts for,
+            # nor more than 2 mm within a second. Eq 11 alone let a crawling AGV (1 cm/s, its
+            # braking distance nil) follow the 2 mm slack a cycle into a rack.
+            k = max(1, min(self.per_step.shape[1], int(round(1.0 / cand.dt))))
+            out["sinking"] = (self.per_step[:, 0] < self.here - 1e-4) | (
+                self.per_step[:, :k].min(axis=1) < self.limit)
+        return out
 
 
 class VelocityCritic(Critic):

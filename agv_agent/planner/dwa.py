@@ -190,7 +190,10 @@ class DwaPlanner:
         start, until = math.radians(self.p.turn_in_place_deg), math.radians(self.p.turn_until_deg)
         if abs(ctx.v) < 0.05:
             start = min(start, math.radians(self.p.turn_at_rest_deg))   # nothing turns faster
-        if abs(err) < (until if self.turning else start) or self.p.turn_in_place_deg >= 180.0:
+        # a turn ends on the heading, not just near it: handed over while still spinning, the
+        # DWA (its turn rate moves by acc_w dt a period) overshot and swung back
+        done = abs(err) < until and abs(ctx.w) < self.robot.acc_w * ctx.dt
+        if (done if self.turning else abs(err) < start) or self.p.turn_in_place_deg >= 180.0:
             self.turning = False
             return None
         self.turning = True
