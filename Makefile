@@ -1,26 +1,39 @@
-# Two commands on a fresh machine: `make demo` and `make test`. Both bootstrap .venv from nothing.
+# Two commands on a fresh machine: `make demo` and `make test`. Both bootstrap .venv from nothing,
+# with the exact versions of requirements.lock (every host of a fleet runs the same Zenoh).
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+LOCK := requirements.lock
+LOWEST := .venv-lowest
 
-.PHONY: demo test unit integration bench clean venv sysdeps
+.PHONY: demo test unit integration lint lowest bench clean venv sysdeps lock
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(LOCK)
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[test]'
+	$(BIN)/pip install --quiet --require-hashes -r $(LOCK)
+	$(BIN)/pip install --quiet --no-deps -e .
 	touch $(STAMP)
 
 venv: $(STAMP)
 
+# Re-resolve the newest versions the floors in pyproject.toml allow, for every platform, with
+# hashes; commit the result. `make` then installs exactly that.
+lock:
+	test -x $(BIN)/uv || { $(PY) -m venv $(VENV) && $(BIN)/pip install --quiet uv; }
+	$(BIN)/uv pip compile pyproject.toml --extra dev --universal --python-version 3.11 \
+		--generate-hashes --quiet --output-file $(LOCK)
+
 # The LAN tests emulate hosts with network namespaces (iproute2) and inject packet loss with
-# iptables; the secured-fleet tests make TLS certificates with openssl. As root, install what
-# is missing; otherwise those tests skip and say why.
+# iptables; the secured-fleet tests make TLS certificates with openssl; the unit files are
+# checked with systemd-analyze. As root, install what is missing; otherwise those tests skip
+# and say why.
 sysdeps:
-	@if [ "$$(id -u)" = 0 ] && ! { command -v iptables && command -v ip && command -v openssl; } >/dev/null 2>&1; then \
-		echo "installing iptables, iproute2 and openssl for the LAN and security tests"; \
-		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq iptables iproute2 openssl >/dev/null; \
+	@if [ "$$(id -u)" = 0 ] && ! { command -v iptables && command -v ip && command -v openssl \
+			&& command -v systemd-analyze; } >/dev/null 2>&1; then \
+		echo "installing iptables, iproute2, openssl and systemd for the LAN, security and unit-file tests"; \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq iptables iproute2 openssl systemd >/dev/null; \
 	fi
 
 demo: $(STAMP)
@@ -35,9 +48,21 @@ unit: $(STAMP)
 integration: $(STAMP) sysdeps
 	$(BIN)/python -m pytest -q tests/integration
 
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+# The floors in pyproject.toml are claims: install the lowest version of every direct
+# dependency they allow (and the newest of everything else) and run the unit tests on them.
+lowest: $(STAMP)
+	rm -rf $(LOWEST)
+	$(BIN)/uv venv --quiet --python $(BIN)/python $(LOWEST)
+	VIRTUAL_ENV=$(LOWEST) $(BIN)/uv pip install --quiet --resolution lowest-direct -e '.[test]'
+	VIRTUAL_ENV=$(LOWEST) $(BIN)/uv pip list --quiet | grep -E -i '^(eclipse-zenoh|numpy|mcap|rerun-sdk|numba|msgspec) '
+	$(LOWEST)/bin/python -m pytest -q -p no:cacheprovider tests/unit
+
 bench: $(STAMP)
 	$(BIN)/agv-fleet bench planner
 	$(BIN)/agv-fleet bench lockstep
 
 clean:
-	rm -rf $(VENV) runs build *.egg-info
+	rm -rf $(VENV) $(LOWEST) runs build *.egg-info

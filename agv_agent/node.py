@@ -11,8 +11,8 @@ r_c + 2 m, from the world's radio model), one subscription per neighbour, so wha
 grows with its neighbourhood, not with the fleet; with `--radio real` it subscribes to all.
 
 Start-up: after its subscribers are declared the agent says hello (a state flagged `hello`)
-until it has heard every agent near its start, and only then declares its liveliness token; the world
-starts when all tokens are up, so every peer route exists before tick 0. Each tick it waits
+until it has heard every agent near its start, and only then declares its liveliness token; the
+world starts when all tokens are up, so every peer route exists before tick 0. Each tick it waits
 (bounded) for the previous tick's state of every sender its sense row lists, which makes
 lockstep runs reproducible. When the world goes silent it commands zero and, after a bounded
 wait, exits.

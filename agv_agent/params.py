@@ -46,7 +46,8 @@ def _coerce(tp, value, path: str):
             return tuple(_coerce(args[0], v, f"{path}[{i}]") for i, v in enumerate(value))
         if len(value) != len(args):
             raise ParamError(path, f"expected {len(args)} items, got {len(value)}")
-        return tuple(_coerce(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+        return tuple(_coerce(a, v, f"{path}[{i}]")
+                     for i, (a, v) in enumerate(zip(args, value, strict=True)))
     if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
         errors = []
         for arg in typing.get_args(tp):

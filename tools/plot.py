@@ -33,7 +33,7 @@ def plot_run(builder, path: Path, title: str | None = None) -> None:
     for k, (agent_id, ag) in enumerate(sorted(builder.agents.items())):
         c = colours[k % len(colours)]
         if ag.xy:
-            xs, ys = zip(*ag.xy)
+            xs, ys = zip(*ag.xy, strict=True)
             ax.plot(xs, ys, "-", color=c, lw=1.6, label=agent_id)
             ax.plot(xs[0], ys[0], "o", color=c, ms=7)
             # the footprint at the start, to show how much room the AGV needs

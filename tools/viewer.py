@@ -180,7 +180,7 @@ class FleetLogger:
 
     def _on_truth(self, m: dict) -> None:
         z, h = self.p.line_z, self.p.body_height
-        for agent, (x, y, th, v, w) in m["agents"].items():
+        for agent, (x, y, th, _v, _w) in m["agents"].items():
             self.pose[agent] = (x, y, th)
             c = self._col(agent)
             r = self.radius.get(agent, 0.2)
@@ -207,7 +207,7 @@ class FleetLogger:
                 - rad[:, None] - rad[None, :]
             np.fill_diagonal(gap, np.inf)
             nearest = gap.min(axis=1)
-            for i, g in zip(ids, nearest):
+            for i, g in zip(ids, nearest, strict=True):
                 self._log(f"plots/separation/{i}", rr.Scalars([float(g)]))
             self.min_sep = min(self.min_sep, float(nearest.min()))
 
@@ -472,7 +472,7 @@ def _separation_series(msgs, info) -> dict:
         gap = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1)) \
             - rad[:, None] - rad[None, :]
         np.fill_diagonal(gap, np.inf)
-        for i, g in zip(ids, gap.min(axis=1)):
+        for i, g in zip(ids, gap.min(axis=1), strict=True):
             ts, gs = out.setdefault(i, ([], []))
             ts.append(msg["t"])
             gs.append(float(g))

@@ -1,1 +1,2 @@
-"""The agent's map: depth frames -> 3D log-odds voxels (eq 14) -> 2D grid (eq 15) -> distance field."""
+"""The agent's map: depth frames -> 3D log-odds voxels (eq 14) -> 2D grid (eq 15) -> distance
+field."""

@@ -58,7 +58,8 @@ Deviations from the paper, and why:
   higher-priority one (within `make_way_range`, lane half-width r1 + r2 + `make_way_gap`) drives
   to the nearest free spot beside that lane and waits there until the higher one has passed it
   (or `make_way_timeout_s`). Within `make_way_range` of its goal the higher AGV's lane runs to
-  that goal, not along its heading (it turns in place to face the goal first). The paper's rules are pairwise and stop the lower AGV where it is;
+  that goal, not along its heading (it turns in place to face the goal first). The paper's rules
+  are pairwise and stop the lower AGV where it is;
   in a cluster of three or more at the centre the stopped ones sealed each other in (each higher
   AGV boxed in by lower ones waiting in its way). The order is total, so the highest AGV of a
   cluster never makes way and the others clear its lane: no cycle.

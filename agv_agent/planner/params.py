@@ -45,7 +45,7 @@ class PlannerParams:
     safety_margin: float = 0.05      # extra clearance kept from map obstacles [m]
 
     # --- goal approach -------------------------------------------------------------------------
-    goal_decel: float = 0.8          # cap v by sqrt(2 a d_goal) so the AGV stops at the goal [m/s^2]
+    goal_decel: float = 0.8          # cap v by sqrt(2 a d_goal): the AGV stops at the goal [m/s^2]
     approach_radius: float = 1.0     # inside it, v is also scaled by cos(heading error) [m]
 
     # --- no admissible sample: brake, then recover ---------------------------------------------

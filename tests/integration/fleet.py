@@ -28,7 +28,7 @@ def cli(*args: str) -> list[str]:
 
 
 def run(*args: str, timeout: float = RUN_TIMEOUT_S) -> subprocess.CompletedProcess:
-    return subprocess.run(cli(*args), capture_output=True, text=True, timeout=timeout,
+    return subprocess.run(cli(*args), capture_output=True, text=True, timeout=timeout, check=False,
                           env=dict(os.environ, PYTHONUNBUFFERED="1"))
 
 
@@ -162,10 +162,9 @@ def processes(*argvs: list[str], logdir: Path):
     procs = []
     try:
         for i, argv in enumerate(argvs):
-            log = open(logdir / f"p{i}.log", "wb")
-            procs.append(subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
-                                          stdin=subprocess.DEVNULL))
-            log.close()
+            with open(logdir / f"p{i}.log", "wb") as log:
+                procs.append(subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
+                                              stdin=subprocess.DEVNULL))
         yield procs
     finally:
         for p in procs:

@@ -126,7 +126,7 @@ def test_killing_the_world_brakes_the_agents_and_they_exit(tmp_path):
     # ... and it braked within one control period after its sense timeout (1 s): the
     # recorder's receipt times of the world's last sense to it and of its zero command
     last_sense, last_cmd = {}, {}
-    for m, msg in McapLog(tmp_path / "out" / "fleet.mcap").decoded():
+    for m, _msg in McapLog(tmp_path / "out" / "fleet.mcap").decoded():
         if m.msg_type in ("sense", "cmd"):
             (last_sense if m.msg_type == "sense" else last_cmd)[m.key.split("/")[2]] = \
                 m.publish_time_ns

@@ -172,7 +172,7 @@ def simulate(scn: Scenario, kind: str, params: PlannerParams | None = None, dt: 
         plans = []
         for i, a in enumerate(scn.agents):
             nbs = []
-            for j, b in enumerate(scn.agents):
+            for j in range(len(scn.agents)):
                 if j == i or last[j] is None:
                     continue
                 s = last[j]
@@ -196,7 +196,8 @@ def simulate(scn: Scenario, kind: str, params: PlannerParams | None = None, dt: 
             pose[i] = np.array(unicycle_step(*pose[i], v, w, dt))
             vel[i] = (v, w)
             if record:
-                traces[a.id].append((t + dt, *pose[i], v, w, p.mode, p.n_admissible, dict(p.rejected)))
+                traces[a.id].append((t + dt, *pose[i], v, w, p.mode, p.n_admissible,
+                                     dict(p.rejected)))
         t += dt
         for i, a in enumerate(scn.agents):
             x, y = pose[i][0], pose[i][1]
@@ -280,7 +281,7 @@ def main_random(argv):
     jobs = [(s, k) for s in suite for k in a.planners.split(",")]
     ok = {k: 0 for k in a.planners.split(",")}
     with Pool(a.jobs) as pool:
-        for name, kind, succ, coll, sep, span, reached, stalls in pool.imap(_run_one, jobs):
+        for name, kind, succ, coll, sep, span, reached, _stalls in pool.imap(_run_one, jobs):
             ok[kind] += succ
             short = [k for k, v in reached.items() if v is None]
             print(f"{name:14s} {kind:9s} {'Y' if succ else 'n'} coll={coll[:3]} "

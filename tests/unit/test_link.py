@@ -1,6 +1,6 @@
+"""The agent's link layer applies the world's link table: range, loss, delay, staleness."""
 import pytest
 
-"""The agent's link layer applies the world's link table: range, loss, delay, staleness."""
 from agv_agent.link import LinkLayer, lost
 from world_sim.faults import ActiveFaults, FaultSchedule
 from world_sim.radio import link_table

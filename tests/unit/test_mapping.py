@@ -149,7 +149,8 @@ def test_oblique_projection_values():
     # sigma1 = 60, sigma2 = 30: L = z cot 60
     L = 0.5 / math.tan(math.radians(60.0))
     assert np.allclose(oblique_project(p[:1], 60.0, 30.0),
-                       [[1.0 - L * math.cos(math.radians(30)), 2.0 - L * math.sin(math.radians(30))]])
+                       [[1.0 - L * math.cos(math.radians(30)),
+                         2.0 - L * math.sin(math.radians(30))]])
 
 
 def test_flat_grid_projects_band_voxels_onto_known_cells():
@@ -160,14 +161,15 @@ def test_flat_grid_projects_band_voxels_onto_known_cells():
     change = MapChange(keys, np.zeros((0, 3), int), keys)
     ortho = FlatGrid((0.0, 0.0), (50, 50), 0.1, 0.1, (0.1, 0.5), 90.0, 0.0)
     assert ortho.apply(change) == (True, True)
-    assert list(zip(*np.nonzero(ortho.occupied()))) == [(20, 10)]
+    assert list(zip(*np.nonzero(ortho.occupied()), strict=True)) == [(20, 10)]
     oblique = FlatGrid((0.0, 0.0), (50, 50), 0.1, 0.1, (0.1, 0.5), 60.0, 0.0)
     oblique.apply(change)                # x' = 1.05 - 0.25 cot 60 = 0.906 -> column 9
-    assert list(zip(*np.nonzero(oblique.occupied()))) == [(20, 9)]
+    assert list(zip(*np.nonzero(oblique.occupied()), strict=True)) == [(20, 9)]
     # finer cells: the voxel's 0.1 m square covers 2 x 2 cells of 0.05 m
     fine = FlatGrid((0.0, 0.0), (100, 100), 0.05, 0.1, (0.1, 0.5), 90.0, 0.0)
     fine.apply(change)
-    assert sorted(zip(*np.nonzero(fine.occupied()))) == [(40, 20), (40, 21), (41, 20), (41, 21)]
+    assert sorted(zip(*np.nonzero(fine.occupied()), strict=True)) == \
+        [(40, 20), (40, 21), (41, 20), (41, 21)]
     # an occupied voxel going free removes it again
     assert fine.apply(MapChange(np.zeros((0, 3), int), keys[:1], np.zeros((0, 3), int))) \
         == (True, False)
@@ -179,7 +181,7 @@ def test_oblique_projection_along_y():
     g = FlatGrid((0.0, 0.0), (50, 50), 0.1, 0.1, (0.1, 0.5), 60.0, 90.0)
     keys = np.array([[10, 20, 3]])       # centre (1.05, 2.05, 0.35): y' = 2.05 - 0.202 -> row 18
     g.apply(MapChange(keys, np.zeros((0, 3), int), keys))
-    assert list(zip(*np.nonzero(g.occupied()))) == [(18, 10)]
+    assert list(zip(*np.nonzero(g.occupied()), strict=True)) == [(18, 10)]
 
 
 # ---- the pipeline ----------------------------------------------------------------------------

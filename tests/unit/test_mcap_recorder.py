@@ -172,7 +172,7 @@ def test_a_file_cut_anywhere_reads_as_a_prefix(tmp_path, fraction):
     part = list(log.messages())
     assert log.truncated
     assert [m.sequence for m in part] == [m.sequence for m in full[:len(part)]]
-    assert all(a.data == b.data for a, b in zip(part, full))
+    assert all(a.data == b.data for a, b in zip(part, full, strict=False))
     if fraction > 0.5:
         assert len(part) > 0
 

@@ -146,7 +146,7 @@ def test_foxglove_export_is_json_with_the_same_schemas_and_base64_bytes(fleet_lo
         assert {s.encoding for s in summary.schemas.values()} == {"jsonschema"}
         for schema in summary.schemas.values():
             assert json.loads(schema.data) == protocol.json_schema(schema.name.split(".")[1])
-        for _, channel, message in reader.iter_messages(topics=[K.sense("agv1")]):
+        for _, _channel, message in reader.iter_messages(topics=[K.sense("agv1")]):
             obj = json.loads(message.data)
             assert base64.b64decode(obj["depth"]) == b"\x89PNG" + bytes(50)
             break

@@ -122,7 +122,7 @@ def test_the_coarse_grid_does_not_see_through_a_thin_wall():
     unknown (free) space behind it. Blocks open on both sides must not be joined through it,
     or the window's border seeds promise a way through and the AGV heads for a dead end."""
     occ = np.zeros((120, 600), bool)         # 30 x 6 m
-    occ[64, 20:] = True                      # a wall at y = 3.2 m (on a block edge), open at x < 1 m
+    occ[64, 20:] = True                      # a wall at y = 3.2 m (a block edge), open at x < 1 m
     fld = DistanceField.from_occupancy(occ, (0.0, 0.0), 0.05)
     pose, goal = np.array([5.0, 1.5, 0.0]), (27.0, 4.5)
     n = nav(14.0)

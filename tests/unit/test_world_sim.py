@@ -31,7 +31,7 @@ def test_every_kind_of_collision_is_one_event_and_the_collided_agvs_stop():
     sim = WorldSim(sc)
     events, halted_at = [], {}
     for _ in range(40):                                       # 4 s at 10 Hz
-        for i, b in sim.bodies.items():
+        for i in sim.bodies:
             sim.command(i, 0.0 if i in sim.arrived else 0.5, 0.0)
         events += sim.step()
         for i, b in sim.bodies.items():

@@ -119,7 +119,7 @@ def run(args) -> dict:
             missed = sum((a["missed_cycles"] or 0) for a in per.values()) / max(
                 1.0, sum((a["cycles"] or 0) for a in per.values()))
 
-        def col(key):
+        def col(key, per=per):
             return [a[key] for a in per.values() if a.get(key) is not None]
 
         rows.append({

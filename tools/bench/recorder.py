@@ -190,7 +190,7 @@ def run(args) -> dict:
                  "--seconds", str(args.seconds)],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
             try:
-                for rate, factor in zip(rates, factors):
+                for rate, factor in zip(rates, factors, strict=True):
                     path = Path(d) / f"rung{factor:g}.mcap"
                     rec = McapRecorder(path, ns=args.ns)
                     with lock:
