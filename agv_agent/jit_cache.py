@@ -7,12 +7,43 @@ process after that loads the machine code. `warm()` runs each kernel on a tiny i
   32 agents do not each compile the same kernels at once on a 2-core box;
 - every agent calls it before it joins, so its first camera frame does not pay the load
   inside a control cycle.
+
+Where no cache can be written (a read-only install, no writable HOME, `NUMBA_CACHE_DIR`
+unset: a systemd service with `DynamicUser=yes` and no `CacheDirectory=`), numba refuses
+`cache=True` at import. `kernel` then compiles the same kernel without a cache, with one
+warning: each process pays the compile (seconds at start) but runs the same machine code.
 """
 from __future__ import annotations
 
 import time
+import warnings
 
 import numpy as np
+from numba import njit
+
+NO_CACHE_HINT = ("numba cannot write its kernel cache (no writable __pycache__, $NUMBA_CACHE_DIR "
+                 "or $HOME/.cache): every process compiles the map kernels at start; point "
+                 "NUMBA_CACHE_DIR at a writable folder to compile them once")
+
+
+class JitCacheWarning(UserWarning):
+    """The kernels are compiled without an on-disk cache."""
+
+
+def kernel(**options):
+    """`numba.njit(cache=True, **options)`, or without the cache where none can be written.
+    The warning text is fixed, so Python's warning filter shows it once per process."""
+
+    def decorate(fn):
+        try:
+            return njit(cache=True, **options)(fn)
+        except RuntimeError as exc:
+            if "no locator available" not in str(exc):
+                raise
+            warnings.warn(NO_CACHE_HINT, JitCacheWarning, stacklevel=1)
+            return njit(cache=False, **options)(fn)
+
+    return decorate
 
 
 def warm() -> float:

@@ -8,10 +8,10 @@ returns bit-for-bit what the numpy formulation did (tests/unit/test_bilinear.py)
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from agv_agent.jit_cache import kernel
 
 
-@njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def sample_edge_padded(d, h, w, ox, oy, inv_res, x, y, out):
     """out[i] = the bilinear value at world point (x[i], y[i]) of an (h, w) field given as
     `d`, its edge-padded (h + 2, w + 2) copy flattened; 0 outside the grid's half-cell border.

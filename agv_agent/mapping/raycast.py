@@ -16,12 +16,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from agv_agent.jit_cache import kernel
 
 FREE, HIT = 1, 2
 
 
-@njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def mark_rays(s, e, base, dims, mark):
     """Mark FREE every voxel each segment s[i] -> e[i] ((n, 3), in voxel units) passes
     through, in the box at key `base`: its start voxel, and for every voxel boundary plane it
@@ -58,7 +58,7 @@ def mark_rays(s, e, base, dims, mark):
                          last)] = FREE
 
 
-@njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def touched_blocks(mark, dims, bits, nb):
     """(prod(nb),) bool: the blocks of the box holding a marked voxel."""
     present = np.zeros(nb[0] * nb[1] * nb[2], np.bool_)
@@ -72,7 +72,7 @@ def touched_blocks(mark, dims, bits, nb):
     return present
 
 
-@njit(cache=True, nogil=True)
+@kernel(nogil=True)
 def update_marked(mark, dims, bits, nb, row_of, lo_pool, known_pool, delta, l_min, l_max,
                   l_occ):
     """Eq 14 on every marked voxel (in flat index order): log-odds += delta[mark], clamped,
