@@ -150,6 +150,13 @@ def cmd_run(args) -> int:
     return code
 
 
+def _watch_lifeline(args) -> None:
+    if args.lifeline is not None:
+        from agv_agent.lifeline import watch
+
+        watch(args.lifeline)
+
+
 def cmd_world(args) -> int:
     from agv_tools.launcher import install_stop_handlers
 
@@ -163,6 +170,7 @@ def cmd_world(args) -> int:
     sc = _scenario_or_exit(args.scenario, **_overrides(args))
     stop = threading.Event()
     install_stop_handlers(stop)
+    _watch_lifeline(args)
     opts = WorldOptions(ns=args.ns, mode="realtime" if args.realtime else "lockstep",
                         start_timeout_s=args.start_timeout, step_timeout_s=args.step_timeout,
                         require=tuple(args.require), phases=args.phases,
@@ -199,6 +207,7 @@ def cmd_agent(args) -> int:
             return 2
     stop = threading.Event()
     install_stop_handlers(stop)
+    _watch_lifeline(args)
     opts = AgentOptions(agent_id=args.id, ns=args.ns, config_timeout_s=args.config_timeout,
                         world_timeout_s=args.world_timeout, start_timeout_s=args.start_timeout,
                         plan_scores=args.plan_scores,
@@ -292,6 +301,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                         "(staggered, default) or sense every agent at once (aligned)")
     p.add_argument("--profile", metavar="FILE",
                    help="write a cProfile of the main loop to FILE at exit")
+    p.add_argument("--lifeline", type=int, default=None, metavar="FD",
+                   help="stop when this inherited pipe closes (`agv-fleet run` passes one, so "
+                        "that its children end when it does, even killed by SIGKILL)")
     _add_kind_flags(p)
     add_zenoh_arguments(p)
     p.set_defaults(func=cmd_world)
@@ -315,6 +327,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p.add_argument("--cpu", type=int, default=None, metavar="K",
                    help="run this process on CPU K only (Linux; `run --pin-agents` gives "
                         "agent k CPU k mod the CPUs)")
+    p.add_argument("--lifeline", type=int, default=None, metavar="FD",
+                   help="stop when this inherited pipe closes (`agv-fleet run` passes one, so "
+                        "that its children end when it does, even killed by SIGKILL)")
     add_zenoh_arguments(p)
     p.set_defaults(func=cmd_agent)
 

@@ -22,6 +22,7 @@ import zenoh
 from agv_tools.summary import SummaryBuilder
 
 from agv_agent import protocol
+from agv_agent.lifeline import Lifeline
 from agv_agent.protocol import DropCounter, Keys
 from agv_agent.transport import zenoh_config
 from world_sim.scenario import Scenario
@@ -97,14 +98,16 @@ class Fleet:
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs = opts.out / "logs"
+        self.lifeline = Lifeline()      # the children end when this process ends, by any signal
 
     def _spawn(self, name: str, argv: list[str]) -> None:
         self.logs.mkdir(parents=True, exist_ok=True)
-        log = open(self.logs / f"{name}.log", "wb")
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        self.procs[name] = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
-                                            stdin=subprocess.DEVNULL, env=env)
-        log.close()
+        argv = [*argv, "--lifeline", str(self.lifeline.fd)]
+        with open(self.logs / f"{name}.log", "wb") as log:
+            self.procs[name] = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
+                                                stdin=subprocess.DEVNULL, env=env,
+                                                pass_fds=(self.lifeline.fd,))
 
     def start(self) -> None:
         o = self.opts
@@ -171,7 +174,9 @@ class Fleet:
                 time.sleep(0.05)
             if not self.running():
                 break
-        return {n: p.wait() for n, p in self.procs.items()}
+        exits = {n: p.wait() for n, p in self.procs.items()}
+        self.lifeline.close()
+        return exits
 
 
 # Measured on a 2-core box (README "big-fleet profile"): with the default profile a realtime

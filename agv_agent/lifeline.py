@@ -1,0 +1,49 @@
+"""A child process ends when the process that started it is gone, however it died.
+
+The parent holds the write end of a pipe and each child inherits the read end. Nothing is ever
+written: when the parent exits, even by SIGKILL, the kernel closes its end and the child's read
+returns end-of-file. The child then stops as on SIGTERM (its own clean shutdown), and exits
+outright if that takes longer than `grace_s`. Unlike PR_SET_PDEATHSIG this does not depend on
+which of the parent's threads started the child, and works on any POSIX system.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+
+
+class Lifeline:
+    """The parent's side: the pipe whose read end the children get (`fd`, for `pass_fds`)."""
+
+    def __init__(self):
+        self.fd, self._write = os.pipe()     # both non-inheritable; pass_fds passes only `fd`
+
+    def close(self) -> None:
+        for fd in (self.fd, self._write):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+
+def watch(fd: int, grace_s: float = 5.0) -> threading.Thread:
+    """The child's side: SIGTERM to itself when `fd` reaches end-of-file, then exit 1 if it is
+    still running `grace_s` later."""
+
+    def run() -> None:
+        try:
+            while os.read(fd, 1):
+                pass
+        except OSError:
+            pass
+        print("the process that started this one is gone: stopping", file=sys.stderr,
+              flush=True)
+        os.kill(os.getpid(), signal.SIGTERM)
+        threading.Event().wait(grace_s)
+        os._exit(1)
+
+    t = threading.Thread(target=run, name="lifeline", daemon=True)
+    t.start()
+    return t
