@@ -291,6 +291,7 @@ def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[in
                 watch.recorder.close()
             if live_view is not None:
                 live_view.close()
+    errors = _recording_errors(watch.recorder)
     if code == EXIT_OK:
         with watch.cond:
             summary = watch.builder.summary()
@@ -300,12 +301,34 @@ def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[in
         summary["timing"]["wall_s"] = round(wall, 3)
         summary["timing"]["rtf"] = round(summary["sim_time_s"] / max(1e-9, wall), 2)
         summary["exit_codes"] = exits
+        if watch.recorder is not None:
+            summary["timing"]["recorder"] = watch.recorder.stats()
+        if errors:
+            summary["errors"] = errors
         (opts.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         from agv_tools.plot import plot_run
 
         with watch.cond:
             plot_run(watch.builder, opts.out / "trajectories.png")
+    if errors and code == EXIT_OK:
+        code = EXIT_INTERNAL      # the run completed, but its log is not all of it
     return code, summary
+
+
+def _recording_errors(recorder) -> list[str]:
+    """Say on stderr what the recording lost; the errors for summary.json."""
+    if recorder is None:
+        return []
+    if recorder.dropped:
+        print(f"warning: the recorder dropped {recorder.dropped} messages (its queue was full); "
+              f"{recorder.path} lacks them", file=sys.stderr)
+    if recorder.error is None:
+        return []
+    print(f"error: recording {recorder.path} failed: {recorder.error}. It holds what was written "
+          f"before the failure: read it as it is, or `agv-fleet record --recover "
+          f"{recorder.path} OUT.mcap` for a complete file", file=sys.stderr)
+    return [f"recording {recorder.path.name} failed: {recorder.error} "
+            f"({recorder.written} messages written, {recorder.dropped} dropped)"]
 
 
 def _watch_run(fleet: Fleet, watch: _Watch, opts: RunOptions, stop: threading.Event) -> int:
@@ -313,6 +336,7 @@ def _watch_run(fleet: Fleet, watch: _Watch, opts: RunOptions, stop: threading.Ev
     last_print = 0.0
     n = len(fleet.sc.agents)
     tty = sys.stderr.isatty()
+    told_recorder = False
     while True:
         with watch.cond:
             watch.cond.wait(0.2)
@@ -328,6 +352,10 @@ def _watch_run(fleet: Fleet, watch: _Watch, opts: RunOptions, stop: threading.Ev
         if stop.is_set():
             print("\ninterrupted: stopping the fleet", file=sys.stderr)
             return EXIT_INTERRUPTED
+        if watch.recorder is not None and watch.recorder.error and not told_recorder:
+            told_recorder = True
+            print(f"\nerror: recording stopped at t={t:.1f} s: {watch.recorder.error}; the run "
+                  "goes on", file=sys.stderr)
         with watch.cond:
             todo, watch.process_faults = watch.process_faults, []
         for phase, d in todo:

@@ -6,7 +6,10 @@ writer thread owns the `mcap` Writer. Log time is sim time (the message's `t`, e
 seen), publish time is receipt time (wall clock, ns). The writer closes the chunk in progress
 (zstd) at least every `flush_interval_s`, so a recorder killed with SIGKILL loses at most that
 much: everything before it is complete chunks + message indexes on disk. A full queue drops the
-sample and counts it (`dropped`), it never blocks the Zenoh thread.
+sample and counts it (`dropped`), it never blocks the Zenoh thread. A write that fails (a full
+disk, any exception) stops the writer: `error` says why, every later sample is dropped and
+counted, and the file is left as it was, a prefix that `McapLog` reads and `recover` completes
+(a summary section written after a failed write could index chunks that are not on disk).
 
 Reading (`McapLog`): the file is read as a stream of records in file order (= arrival order),
 without the summary section, so a truncated file reads up to its last whole chunk
@@ -138,7 +141,7 @@ class McapRecorder:
     def on_sample(self, key: str, payload: bytes) -> bool:
         """Queue one sample; False (and counted) when it had to be dropped. Never blocks."""
         item = (str(key), bytes(payload), time.time_ns(), next(self._seq))
-        if self._closed.is_set():
+        if self._closed.is_set() or self.error is not None:
             self.drops[item[0]] += 1
             return False
         try:
@@ -214,7 +217,8 @@ class McapRecorder:
         return done.wait(timeout)
 
     def close(self) -> None:
-        """Write everything queued, then the summary section. Idempotent."""
+        """Write everything queued, then the summary section (unless a write failed: see the
+        module docstring). Never raises: a failure is kept in `error`. Idempotent."""
         if self._closed.is_set():
             return
         self._closed.set()
@@ -222,10 +226,11 @@ class McapRecorder:
             self._queue.put(_STOP)        # behind everything queued: all of it gets written
         self._thread.join()
         self._drain_as_drops()      # samples that raced past the closed check
-        try:
-            self._out.finish()
-        finally:
-            self._file.close()
+        for step in (() if self.error else (self._out.finish,)) + (self._file.close,):
+            try:
+                step()
+            except Exception as exc:  # noqa: BLE001 - kept for the caller to report
+                self.error = self.error or f"{type(exc).__name__}: {exc}"
 
     def stats(self) -> dict:
         return {"written": self.written, "dropped": self.dropped, "flushes": self.flushes,

@@ -190,3 +190,24 @@ def test_a_full_queue_drops_and_counts_instead_of_blocking(tmp_path):
     assert rec.written == results.count(True)
     assert McapLog(tmp_path / "q.mcap").counts()[K.state("agv1")] == rec.written
     assert rec.on_sample(K.state("agv1"), state("agv1", 99)) is False   # after close
+
+
+def test_a_full_disk_stops_the_writer_says_why_and_leaves_a_readable_prefix(tmp_path,
+                                                                              monkeypatch):
+    import agv_tools.recorder
+    from full_disk import full_disk_open
+
+    monkeypatch.setattr(agv_tools.recorder, "open", full_disk_open(15_000), raising=False)
+    path = tmp_path / "full.mcap"
+    rec = McapRecorder(path, params=RecorderParams(chunk_size=20_000))
+    sent = sum(feed(rec, 40).values())
+    wait_until(lambda: rec.error is not None)
+    assert not rec.on_sample(K.state("agv1"), state("agv1", 99))   # dropped, not queued
+    rec.close()                                                      # does not raise
+    assert "No space left on device" in rec.error and rec.stats()["error"] == rec.error
+    assert 0 < rec.written < sent and rec.dropped >= 1
+    log = McapLog(path)
+    part = list(log.messages())
+    assert log.truncated and len(part) > 0                   # the chunks before the failure
+    assert all(protocol.decode(m.msg_type, m.data) is not None for m in part)
+    assert path.stat().st_size == 15_000                    # filled to the last byte
