@@ -4,9 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib
-
-matplotlib.use("Agg")            # headless: files only, never a window
-import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon, Rectangle
 
 from world_sim.geometry import Box, Cylinder
@@ -15,8 +13,11 @@ MODE_STYLE = {"yielding": ("s", "orange"), "retreating": ("v", "purple")}
 
 
 def plot_run(builder, path: Path, title: str | None = None) -> None:
-    """Draw one run from a SummaryBuilder (live run or a log: the same data)."""
-    fig, ax = plt.subplots(figsize=(8.2, 7), dpi=110)
+    """Draw one run from a SummaryBuilder (live run or a log: the same data). A Figure of its
+    own, not pyplot, whose global figure manager is not thread-safe: eval draws from worker
+    threads."""
+    fig = Figure(figsize=(8.2, 7), dpi=110)
+    ax = fig.subplots()
     b = builder.bounds
     if b is not None:
         ax.add_patch(Rectangle((b.xmin, b.ymin), b.xmax - b.xmin, b.ymax - b.ymin,
@@ -28,7 +29,7 @@ def plot_run(builder, path: Path, title: str | None = None) -> None:
             ax.add_patch(Circle(o.center, o.radius, fc="0.55", ec="0.3"))
         elif isinstance(o, Box):
             ax.add_patch(Polygon(o.corners(), closed=True, fc="0.55", ec="0.3"))
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colours = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
     used_modes = set()
     for k, (agent_id, ag) in enumerate(sorted(builder.agents.items())):
         c = colours[k % len(colours)]
@@ -63,5 +64,4 @@ def plot_run(builder, path: Path, title: str | None = None) -> None:
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)
 

@@ -344,11 +344,8 @@ def render_snapshot(src: Path, png: Path, at: float | None = None,
     """The viewer's picture without the viewer: a matplotlib PNG of the same entities at sim
     time `at` (default: the middle of the run) - map, trails, poses with headings, DWA and MPC
     paths, V_d regions, radio links, collisions - beside the v, omega and separation plots."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from agv_tools.recorder import McapLog
+    from matplotlib.figure import Figure
     from matplotlib.patches import Circle, Polygon
 
     p = params or ViewerParams()
@@ -382,7 +379,7 @@ def render_snapshot(src: Path, png: Path, at: float | None = None,
         elif kind == "links":
             links = msg["hear"]
     info = start.get("agents_info") or {}
-    fig = plt.figure(figsize=(13, 7), dpi=100)
+    fig = Figure(figsize=(13, 7), dpi=100)      # not pyplot: its global state is not thread-safe
     grid = fig.add_gridspec(3, 2, width_ratios=[1.35, 1])
     ax = fig.add_subplot(grid[:, 0])
     if start.get("bounds"):
@@ -457,7 +454,6 @@ def render_snapshot(src: Path, png: Path, at: float | None = None,
     sep.grid(True, alpha=0.3)
     fig.tight_layout()
     fig.savefig(png)
-    plt.close(fig)
     return {"snapshot": str(png), "at": round(at, 2)}
 
 
