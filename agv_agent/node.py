@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import zenoh
 
-from agv_agent import latency, protocol
+from agv_agent import latency, protocol, versions
 from agv_agent.brain import AgentBrain
 from agv_agent.link import LinkLayer
 from agv_agent.protocol import DropCounter, Keys
@@ -135,12 +135,21 @@ class AgentNode:
     def fetch_config(self, session: zenoh.Session) -> dict:
         deadline = time.monotonic() + self.opts.config_timeout_s
         key = self.keys.config(self.opts.agent_id)
+        mine = versions.local()
+        join = protocol.encode_join(mine.as_dict())
         while not self.stop.is_set() and time.monotonic() < deadline:
-            for reply in session.get(key, timeout=3.0):
+            for reply in session.get(key, timeout=3.0, payload=join):
                 if reply.ok is not None:
-                    cfg = protocol.decode("config", reply.ok.payload.to_bytes(), self.drops)
+                    payload = reply.ok.payload.to_bytes()
+                    cfg = protocol.decode("config", payload, self.drops)
                     if cfg is not None:
+                        self._check_world_versions(mine, cfg)
                         return cfg
+                    theirs = protocol.schema_version_of(payload)
+                    if theirs is not None and theirs != protocol.SCHEMA_VERSION:
+                        raise ConfigError(f"the agent speaks {mine}, the world wire "
+                                          f"protocol {theirs}: incompatible; install the same "
+                                          "agv-fleet release (requirements.lock) on every host")
                 else:
                     err = reply.err.payload.to_bytes().decode(errors="replace")
                     if err.startswith(protocol.CONFIG_REFUSAL):
@@ -153,6 +162,19 @@ class AgentNode:
             return {}     # SIGINT/SIGTERM while looking for the world: run() exits 0
         raise TimeoutError(f"no world answered {key} within {self.opts.config_timeout_s:.0f} s "
                            "(is the world running, and do --connect/--ns match?)")
+
+    def _check_world_versions(self, mine: versions.Versions, cfg: dict) -> None:
+        """A world that checks versions has refused an incompatible agent already; this covers
+        a world that does not check, and says a compatible difference on this side too."""
+        theirs = cfg["world"].get("versions")
+        if not isinstance(theirs, dict) or not {"protocol", "zenoh"} <= set(theirs):
+            return
+        verdict = versions.verdict(versions.Versions(theirs["protocol"], str(theirs["zenoh"])),
+                                   mine)
+        if verdict is not None and verdict[0] == "refuse":
+            raise ConfigError(verdict[1])
+        if verdict is not None:
+            print(f"warning: {verdict[1]}", file=sys.stderr, flush=True)
 
     def run(self, session: zenoh.Session) -> int:
         k, me = self.keys, self.opts.agent_id

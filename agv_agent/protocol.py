@@ -433,6 +433,39 @@ def decode(msg_type: str, payload: bytes, drops: DropCounter | None = None) -> d
         return None
 
 
+def encode_join(versions: dict) -> bytes:
+    """The payload of an agent's config query: its protocol and Zenoh versions. Not versioned
+    like the messages (no "ver"): a world of any protocol must be able to read it."""
+    return msgpack.packb({"protocol": int(versions["protocol"]), "zenoh": str(versions["zenoh"])},
+                         use_bin_type=True)
+
+
+def decode_join(payload: bytes, drops: DropCounter | None = None) -> tuple[int, str] | None:
+    """(protocol, zenoh) of a config query's payload, or None (counted) if it is not one."""
+    try:
+        obj = unpack(bytes(payload))
+        proto, zen = obj["protocol"], obj["zenoh"]
+        if isinstance(proto, bool) or not isinstance(proto, int) or not 0 <= proto < 2**31 \
+                or not isinstance(zen, str) or not 0 < len(zen) <= 64 or not zen.isprintable():
+            raise ProtocolError("join: bad protocol or zenoh version")
+        return proto, zen
+    except Exception as exc:  # noqa: BLE001 - hostile input may raise anything inside msgpack
+        if drops is not None:
+            drops.dropped["join"] += 1
+            drops.last_error = f"{type(exc).__name__}: {exc}"[:200]
+        return None
+
+
+def schema_version_of(payload: bytes) -> int | None:
+    """The "ver" a message claims, whatever its schema: what a reader that cannot decode it
+    says about it."""
+    try:
+        ver = unpack(bytes(payload)).get(VERSION_KEY)
+    except Exception:  # noqa: BLE001 - any garbage: no version
+        return None
+    return ver if isinstance(ver, int) and not isinstance(ver, bool) else None
+
+
 def json_schema(msg_type: str) -> dict:
     """A JSON Schema of a message type (the MCAP recorder registers one per channel)."""
 

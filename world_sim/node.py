@@ -18,13 +18,14 @@ from __future__ import annotations
 
 import gc
 import queue
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
 
 import zenoh
 
-from agv_agent import protocol
+from agv_agent import protocol, versions
 from agv_agent.protocol import DropCounter, Keys
 from agv_agent.transport import direct
 from world_sim.scenario import FaultSpec, Scenario, agent_config, obstacle_table
@@ -70,6 +71,8 @@ class WorldNode:
         self.watchdog_stopped: set = set()       # realtime: AGVs braked by the command watchdog
         self.watchdog_stops = 0
         self.started = False
+        self.versions = versions.local()
+        self._version_warned: set = set()         # agents whose version difference was said
 
     # ---------------------------------------------------------------- callbacks (zenoh threads)
     def _on_cmd(self, sample: zenoh.Sample) -> None:
@@ -108,12 +111,42 @@ class WorldNode:
             query.reply_err(f"{protocol.CONFIG_REFUSAL}no agent {agent!r} in scenario "
                             f"{self.sc.name}".encode())
             return
+        refusal = self._check_versions(agent, query.payload)
+        if refusal is not None:
+            query.reply_err(f"{protocol.CONFIG_REFUSAL}{refusal}".encode())
+            return
         cfg = agent_config(self.sc, agent)
         cfg["world"]["mode"] = self.opts.mode
+        cfg["world"]["versions"] = self.versions.as_dict()
         if self.started:  # a restarted agent resumes from where its AGV stands
             cfg["agent"]["start"] = list(self.sim.bodies[agent].pose())
             cfg["world"]["rejoin"] = True
         query.reply(query.key_expr, protocol.encode("config", **cfg))
+
+    def _check_versions(self, agent: str, payload) -> str | None:
+        """The refusal line for an agent whose versions cannot join this world, else None
+        (a compatible difference is said once per agent on stderr)."""
+        if payload is None:       # an agent older than the version handshake
+            self._warn_once(agent, f"agent {agent} did not say which wire protocol and Zenoh it "
+                                   f"speaks (an older agv-fleet); the world speaks {self.versions}")
+            return None
+        theirs = protocol.decode_join(payload.to_bytes(), self.inbox.drops)
+        if theirs is None:
+            return f"agent {agent}: unreadable version handshake"
+        verdict = versions.verdict(self.versions, versions.Versions(*theirs))
+        if verdict is None:
+            return None
+        kind, line = verdict
+        if kind == "refuse":
+            print(f"world: refused agent {agent}: {line}", file=sys.stderr, flush=True)
+            return line
+        self._warn_once(agent, f"agent {agent}: {line}")
+        return None
+
+    def _warn_once(self, agent: str, line: str) -> None:
+        if agent not in self._version_warned:
+            self._version_warned.add(agent)
+            print(f"world: warning: {line}", file=sys.stderr, flush=True)
 
     # ---------------------------------------------------------------- main loop
     def run(self, session: zenoh.Session) -> int:

@@ -15,7 +15,7 @@ class NoWorld:
     def __init__(self, stop: threading.Event):
         self.stop, self.queries = stop, 0
 
-    def get(self, key, timeout):
+    def get(self, key, timeout, payload=None):
         self.queries += 1
         self.stop.set()
         return []
@@ -49,7 +49,7 @@ class Answers:
     def __init__(self, *replies):
         self.replies, self.queries = list(replies), 0
 
-    def get(self, key, timeout):
+    def get(self, key, timeout, payload=None):
         self.queries += 1
         return self.replies.pop(0) if self.replies else []
 
