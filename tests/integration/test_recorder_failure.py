@@ -1,6 +1,6 @@
 """A recording that fails is not a silent loss: `agv-fleet run` says so on stderr, exits 1, puts
 the error in summary.json and leaves the partial fleet.mcap readable. The disk fills up (an
-injected ENOSPC) a few chunks into a real fleet run."""
+injected ENOSPC) after the recorder's first flush of a real fleet run."""
 import json
 import threading
 
@@ -29,14 +29,13 @@ id = "agv2"
 start = [6.0, -0.5, 3.1416]
 goal = [0.0, -0.5]
 """
-CAPACITY = 40_000          # bytes: the first chunks fit (the agents' hellos at least), not all
 
 
 def test_a_full_disk_during_a_run_is_reported_and_the_partial_log_reads(tmp_path, monkeypatch,
                                                                         capsys):
     import agv_tools.recorder
 
-    monkeypatch.setattr(agv_tools.recorder, "open", full_disk_open(CAPACITY), raising=False)
+    monkeypatch.setattr(agv_tools.recorder, "open", full_disk_open(after_flushes=1), raising=False)
     path = tmp_path / "short.toml"
     path.write_text(SHORT)
     out = tmp_path / "out"
@@ -52,6 +51,6 @@ def test_a_full_disk_during_a_run_is_reported_and_the_partial_log_reads(tmp_path
     assert on_disk["timing"]["recorder"]["error"].startswith("OSError")
     log = McapLog(out / "fleet.mcap")
     part = list(log.messages())
-    assert log.truncated and len(part) > 0
+    assert log.truncated and len(part) > 0             # the first chunk, whole
     assert all(protocol.decode(m.msg_type, m.data) is not None for m in part)
     assert on_disk["timing"]["recorder"]["written"] >= len(part)
