@@ -1,10 +1,11 @@
 # Two commands on a fresh machine: `make demo` and `make test`. Both bootstrap .venv from nothing,
-# with the exact versions of requirements.lock (every host of a fleet runs the same Zenoh).
+# with the exact versions of requirements-dev.lock: requirements.lock (what a fleet host installs,
+# so that every host runs the same Zenoh) plus the test and lint tools, at the same versions.
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-LOCK := requirements.lock
+LOCK := requirements-dev.lock
 LOWEST := .venv-lowest
 
 .PHONY: demo test unit integration lint lowest bench clean venv sysdeps lock
@@ -19,11 +20,14 @@ $(STAMP): pyproject.toml $(LOCK)
 venv: $(STAMP)
 
 # Re-resolve the newest versions the floors in pyproject.toml allow, for every platform, with
-# hashes; commit the result. `make` then installs exactly that.
+# hashes; commit both files. The runtime lock is constrained by the dev lock: the same pins.
 lock:
 	test -x $(BIN)/uv || { $(PY) -m venv $(VENV) && $(BIN)/pip install --quiet uv; }
 	$(BIN)/uv pip compile pyproject.toml --extra dev --universal --python-version 3.11 \
-		--generate-hashes --quiet --output-file $(LOCK)
+		--generate-hashes --quiet --output-file requirements-dev.lock
+	$(BIN)/uv pip compile pyproject.toml --universal --python-version 3.11 \
+		--generate-hashes --quiet --constraint requirements-dev.lock \
+		--output-file requirements.lock
 
 # The LAN tests emulate hosts with network namespaces (iproute2) and inject packet loss with
 # iptables; the secured-fleet tests make TLS certificates with openssl; the unit files are

@@ -15,6 +15,7 @@ warning: each process pays the compile (seconds at start) but runs the same mach
 """
 from __future__ import annotations
 
+import functools
 import time
 import warnings
 
@@ -30,9 +31,15 @@ class JitCacheWarning(UserWarning):
     """The kernels are compiled without an on-disk cache."""
 
 
+@functools.cache
+def _warn_no_cache() -> None:
+    """Once per process (Python's own once-per-location rule resets when numba touches the
+    warning filters between two kernels)."""
+    warnings.warn(NO_CACHE_HINT, JitCacheWarning, stacklevel=1)
+
+
 def kernel(**options):
-    """`numba.njit(cache=True, **options)`, or without the cache where none can be written.
-    The warning text is fixed, so Python's warning filter shows it once per process."""
+    """`numba.njit(cache=True, **options)`, or without the cache where none can be written."""
 
     def decorate(fn):
         try:
@@ -40,7 +47,7 @@ def kernel(**options):
         except RuntimeError as exc:
             if "no locator available" not in str(exc):
                 raise
-            warnings.warn(NO_CACHE_HINT, JitCacheWarning, stacklevel=1)
+            _warn_no_cache()
             return njit(cache=False, **options)(fn)
 
     return decorate

@@ -1,7 +1,7 @@
 """A kernel whose cache numba cannot place still compiles and runs, with one warning."""
 import warnings
 
-from agv_agent.jit_cache import JitCacheWarning, kernel
+from agv_agent.jit_cache import JitCacheWarning, _warn_no_cache, kernel
 
 # numba places a cache beside a function's source file; a function made by exec has none,
 # which fails the same way as a read-only install with no writable HOME
@@ -17,9 +17,10 @@ def double(x):
 
 
 def test_kernels_without_a_cache_location_compile_with_one_warning():
+    _warn_no_cache.cache_clear()
     ns = {"kernel": kernel}
     with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("default")
+        warnings.simplefilter("always")          # counts every call, not Python's once-rule
         exec(compile(SOURCE, "<no file>", "exec"), ns)
     assert [w.category for w in caught] == [JitCacheWarning]
     assert "NUMBA_CACHE_DIR" in str(caught[0].message)
