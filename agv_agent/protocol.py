@@ -2,17 +2,20 @@
 
 Both the world and the agents import this module; no other module builds a key string by hand.
 Payloads are msgpack maps that carry the schema version under "ver" (not "v", which is the
-linear velocity of `cmd` and `state`, DESIGN §3). `decode` never raises on bad input: a payload that fails validation (not msgpack, wrong type, missing field, NaN/inf,
-out-of-range, oversized) is dropped, counted in a `DropCounter`, and `None` is returned.
+linear velocity of `cmd` and `state`, DESIGN §3). The schemas are msgspec types with bounds.
+`decode` never raises on bad input: a payload that fails validation (not msgpack, wrong type,
+missing field, NaN/inf, out-of-range, oversized) is dropped, counted in a `DropCounter`, and
+`None` is returned.
 """
 from __future__ import annotations
 
-import itertools
 import math
 from collections import Counter
 from dataclasses import dataclass, field
+from typing import Annotated, Any, Literal, NotRequired, TypedDict
 
-import msgpack
+import msgspec
+from msgspec import Meta
 
 from agv_agent import latency
 
@@ -132,283 +135,261 @@ def valid_agent_id(agent: str) -> bool:
 # --------------------------------------------------------------------------------------------
 # Schemas
 # --------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class F:
-    """One field. kind: int | float | str | bool | bytes | floats | ints | table | strs | map |
-    any. `n` fixes the length of floats/ints; `cols` makes floats a list of rows of that width;
-    `values` is the schema of a map's values (keys are strings); lo/hi bound numbers."""
-
-    kind: str
-    required: bool = True
-    lo: float | None = None
-    hi: float | None = None
-    n: int | None = None
-    cols: int | None = None
-    values: F | None = None
-    choices: tuple | None = None
-    max_len: int = 100_000
-
-
+# One TypedDict per message type: msgspec decodes a payload into a plain dict and checks every
+# bound in the same C pass (a hand-written Python pass cost an agent ~10 % of its cycle and the
+# world 16 % of its CPU). Field order is the wire order of the keys. Optional fields are
+# NotRequired: absent on the wire when not set, and a nil there is dropped like any bad value.
 _BIG = 1e6            # metres, m/s: anything beyond this is not a warehouse
-_TICK = F("int", lo=0, hi=2**62)
-_TIME = F("float", lo=0.0, hi=1e9)
-_ID = F("str", max_len=_MAX_ID_LEN)
-_SPEED = F("float", lo=-100.0, hi=100.0)
-_ID_ITEM = F("str", max_len=_MAX_ID_LEN)
+_MAX_ITEMS = 100_000  # items of any list, map or string without a tighter bound
 
-SCHEMAS: dict[str, dict[str, F]] = {
-    # world -> agent, every control period
-    "sense": {
-        "tick": _TICK, "t": _TIME,
-        "enc": F("ints", n=2, lo=-2**62, hi=2**62),             # cumulative ticks left, right
-        "depth": F("bytes", required=False, max_len=MAX_PAYLOAD),  # 16-bit PNG
-        "intrinsics": F("map", required=False, values=F("float", lo=-_BIG, hi=_BIG)),
-        "fix": F("floats", required=False, n=3, lo=-_BIG, hi=_BIG),
-        # link row for this agent: sender id -> [loss probability, delay ms]
-        "hear": F("map", values=F("floats", n=2, lo=0.0, hi=1e6), max_len=4096),
-        "halted": F("bool", required=False),                    # collided / braked by the world
-        # agents within r_c + a margin (radio permitting or not): whose states to subscribe to,
-        # before they come into range; absent with --radio real (subscribe to everyone)
-        "near": F("strs", required=False, max_len=4096),
-    },
-    # agent -> world
-    "cmd": {"tick": _TICK, "v": _SPEED, "w": _SPEED},
-    # agent -> agents
-    "state": {
-        "id": _ID, "tick": _TICK, "t": _TIME,
-        "pose": F("floats", n=3, lo=-_BIG, hi=_BIG),
-        "v": _SPEED, "w": _SPEED,
-        "vd": F("floats", n=4, lo=-100.0, hi=100.0),
-        "radius": F("float", lo=0.01, hi=10.0),
-        "priority": F("int", lo=-2**31, hi=2**31),
-        "mode": F("str", choices=MODES),
-        "goal": F("floats", n=2, lo=-_BIG, hi=_BIG),
-        "plan_ms": F("float", required=False, lo=0.0, hi=1e6),
-        "stamp_ns": F("int", required=False, lo=0, hi=2**63),   # wall clock at publish
-        # published before the run starts, to open routes to every peer; never planned with
-        "hello": F("bool", required=False),
-    },
-    # agent -> viewers
-    "plan": {
-        "id": _ID, "tick": _TICK, "t": _TIME,
-        "traj": F("floats", cols=3, lo=-_BIG, hi=_BIG),
-        "mpc": F("floats", required=False, cols=3, lo=-_BIG, hi=_BIG),
-        "samples": F("floats", required=False, cols=2, lo=-100.0, hi=100.0),
-        "scores": F("map", required=False, values=F("floats", lo=-1e12, hi=1e12)),
-        "rejected": F("map", required=False, values=F("int", lo=0, hi=2**31)),
-    },
-    # agent -> recorder / launcher: counters and timings
-    "stats": {
-        "id": _ID, "tick": _TICK, "t": _TIME,
-        "counters": F("map", values=F("float", lo=-1e15, hi=1e15)),
-        # counts of state latencies in agv_agent.latency's bins, so a fleet can pool them
-        "latency_hist": F("ints", required=False, n=latency.N_BINS, lo=0, hi=2**62),
-        "final": F("bool", required=False),
-    },
-    "links": {
-        "tick": _TICK, "t": _TIME,
-        # receiver id -> sender id -> [loss, delay ms]; absent means cannot hear
-        "hear": F("map", values=F("map", values=F("floats", n=2, lo=0.0, hi=1e6))),
-    },
-    "events": {
-        "tick": _TICK, "t": _TIME,
-        "kind": F("str", max_len=64),
-        "a": F("str", required=False, max_len=_MAX_ID_LEN),
-        "b": F("str", required=False, max_len=_MAX_ID_LEN),
-        "xy": F("floats", required=False, n=2, lo=-_BIG, hi=_BIG),
-        "detail": F("any", required=False),
-    },
-    "truth": {
-        "tick": _TICK, "t": _TIME,
-        "agents": F("map", values=F("floats", n=5, lo=-_BIG, hi=_BIG)),   # x, y, th, v, w
-        # positions at every physics substep of the last period, for exact separations
-        "sub": F("map", required=False, values=F("floats", cols=3, lo=-_BIG, hi=_BIG)),
-        "status": F("map", required=False, values=F("str", max_len=32)),
-    },
-    "faults": {
-        "kind": F("str", choices=FAULT_KINDS),
-        "agents": F("strs", required=False, max_len=4096),
-        "at": F("float", required=False, lo=0.0, hi=1e9),
-        "duration": F("float", required=False, lo=0.0, hi=1e9),
-        "probability": F("float", required=False, lo=0.0, hi=1.0),
-        "delay_ms": F("float", required=False, lo=0.0, hi=1e6),
-        "groups": F("any", required=False),
-        "pairs": F("any", required=False),
-        "restart": F("bool", required=False),
-    },
-    "config": {"agent": F("map"), "world": F("map")},
+
+def _num(kind: type, lo: float | None = None, hi: float | None = None):
+    return Annotated[kind, Meta(ge=lo, le=hi)]
+
+
+def _list(item, n: int | None = None, max_len: int = _MAX_ITEMS):
+    return Annotated[list[item], Meta(min_length=n, max_length=n if n is not None else max_len)]
+
+
+def _map(value, max_len: int = _MAX_ITEMS):
+    return Annotated[dict[_Key, value], Meta(max_length=max_len)]
+
+
+_Key = Annotated[str, Meta(max_length=_MAX_ID_LEN)]
+_Id = Annotated[str, Meta(max_length=_MAX_ID_LEN)]
+_Tick = _num(int, 0, 2**62)
+_Time = _num(float, 0.0, 1e9)
+_Speed = _num(float, -100.0, 100.0)
+_Coord = _num(float, -_BIG, _BIG)
+_LinkRow = _list(_num(float, 0.0, 1e6), n=2)       # [loss probability, delay ms]
+_Rows3 = _list(_list(_Coord, n=3))                 # (x, y, theta) rows
+_Ver = Literal[1]                                   # SCHEMA_VERSION, as a type
+_Free = Any                                         # any msgpack tree; checked by _free_form
+
+
+class Sense(TypedDict):
+    """world -> agent, every control period."""
+
+    ver: _Ver
+    tick: _Tick
+    t: _Time
+    enc: _list(_num(int, -2**62, 2**62), n=2)             # cumulative ticks left, right
+    depth: NotRequired[Annotated[bytes, Meta(max_length=MAX_PAYLOAD)]]   # 16-bit PNG
+    intrinsics: NotRequired[_map(_Coord)]
+    fix: NotRequired[_list(_Coord, n=3)]
+    hear: _map(_LinkRow, max_len=4096)    # link row for this agent: sender id -> [loss, delay]
+    halted: NotRequired[bool]                               # collided / braked by the world
+    # agents within r_c + a margin (radio permitting or not): whose states to subscribe to,
+    # before they come into range; absent with --radio real (subscribe to everyone)
+    near: NotRequired[_list(_Id, max_len=4096)]
+
+
+class Cmd(TypedDict):
+    """agent -> world."""
+
+    ver: _Ver
+    tick: _Tick
+    v: _Speed
+    w: _Speed
+
+
+class State(TypedDict):
+    """agent -> agents."""
+
+    ver: _Ver
+    id: _Id
+    tick: _Tick
+    t: _Time
+    pose: _list(_Coord, n=3)
+    v: _Speed
+    w: _Speed
+    vd: _list(_Speed, n=4)
+    radius: _num(float, 0.01, 10.0)
+    priority: _num(int, -2**31, 2**31)
+    mode: Literal[MODES]
+    goal: _list(_Coord, n=2)
+    plan_ms: NotRequired[_num(float, 0.0, 1e6)]
+    stamp_ns: NotRequired[_num(int, 0, 2**63 - 1)]              # wall clock at publish
+    # published before the run starts, to open routes to every peer; never planned with
+    hello: NotRequired[bool]
+
+
+class Plan(TypedDict):
+    """agent -> viewers."""
+
+    ver: _Ver
+    id: _Id
+    tick: _Tick
+    t: _Time
+    traj: _Rows3
+    mpc: NotRequired[_Rows3]
+    samples: NotRequired[_list(_list(_Speed, n=2))]
+    scores: NotRequired[_map(_list(_num(float, -1e12, 1e12)))]
+    rejected: NotRequired[_map(_num(int, 0, 2**31))]
+
+
+class Stats(TypedDict):
+    """agent -> recorder / launcher: counters and timings."""
+
+    ver: _Ver
+    id: _Id
+    tick: _Tick
+    t: _Time
+    counters: _map(_num(float, -1e15, 1e15))
+    # counts of state latencies in agv_agent.latency's bins, so a fleet can pool them
+    latency_hist: NotRequired[_list(_num(int, 0, 2**62), n=latency.N_BINS)]
+    final: NotRequired[bool]
+
+
+class Links(TypedDict):
+    ver: _Ver
+    tick: _Tick
+    t: _Time
+    # receiver id -> sender id -> [loss, delay ms]; absent means cannot hear
+    hear: _map(_map(_LinkRow))
+
+
+class Events(TypedDict):
+    ver: _Ver
+    tick: _Tick
+    t: _Time
+    kind: Annotated[str, Meta(max_length=64)]
+    a: NotRequired[_Id]
+    b: NotRequired[_Id]
+    xy: NotRequired[_list(_Coord, n=2)]
+    detail: NotRequired[_Free]
+
+
+class Truth(TypedDict):
+    ver: _Ver
+    tick: _Tick
+    t: _Time
+    agents: _map(_list(_Coord, n=5))                         # x, y, th, v, w
+    # positions at every physics substep of the last period, for exact separations
+    sub: NotRequired[_map(_Rows3)]
+    status: NotRequired[_map(Annotated[str, Meta(max_length=32)])]
+
+
+class Faults(TypedDict):
+    ver: _Ver
+    kind: Literal[FAULT_KINDS]
+    agents: NotRequired[_list(_Id, max_len=4096)]
+    at: NotRequired[_num(float, 0.0, 1e9)]
+    duration: NotRequired[_num(float, 0.0, 1e9)]
+    probability: NotRequired[_num(float, 0.0, 1.0)]
+    delay_ms: NotRequired[_num(float, 0.0, 1e6)]
+    groups: NotRequired[_Free]
+    pairs: NotRequired[_Free]
+    restart: NotRequired[bool]
+
+
+class Config(TypedDict):
+    """The world's reply to an agent's config query."""
+
+    ver: _Ver
+    agent: _map(_Free)
+    world: _map(_Free)
+
+
+SCHEMAS: dict[str, type] = {
+    "sense": Sense, "cmd": Cmd, "state": State, "plan": Plan, "stats": Stats, "links": Links,
+    "events": Events, "truth": Truth, "faults": Faults, "config": Config,
 }
-
-
-def _numbers(values, integers: bool, spec: F, path: str) -> None:
-    """Validate a flat list of numbers (hot: trajectories, truth, link tables). Every pass is a
-    C-level builtin: a Python loop over the items cost a fleet agent ~10 % of its cycle."""
-    if not values:
-        return
-    types = set(map(type, values))
-    if not types <= (_INT_ONLY if integers else _NUMBER_TYPES):
-        if integers and float in types:
-            raise ProtocolError(f"{path}: expected integers")
-        bad = next(iter(types - _NUMBER_TYPES))
-        raise ProtocolError(f"{path}: expected numbers, got {bad.__name__}")
-    # the sum is finite iff every item is (inf and nan propagate; an overflow needs items far
-    # beyond any range in the schema)
-    if not math.isfinite(sum(values)):
-        raise ProtocolError(f"{path}: not finite")
-    lo, hi = min(values), max(values)
-    if (spec.lo is not None and lo < spec.lo) or (spec.hi is not None and hi > spec.hi):
-        raise ProtocolError(f"{path}: values out of range [{spec.lo}, {spec.hi}]")
-
-
-_NUMBER_TYPES = frozenset((int, float))
-_INT_ONLY = frozenset((int,))
-_STR_ONLY = frozenset((str,))
-_ROW_TYPES = frozenset((list, tuple))
-
-
-def _check(spec: F, value, path: str):
-    k = spec.kind
-    if k == "any":
-        return _free_form(value, path)
-    if k == "bool":
-        if not isinstance(value, bool):
-            raise ProtocolError(f"{path}: expected bool")
-        return value
-    if k in ("int", "float"):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ProtocolError(f"{path}: expected number")
-        if k == "int" and not isinstance(value, int):
-            raise ProtocolError(f"{path}: expected integer")
-        if k == "float":
-            value = float(value)
-            if not math.isfinite(value):
-                raise ProtocolError(f"{path}: not finite")
-        if (spec.lo is not None and value < spec.lo) or (spec.hi is not None and value > spec.hi):
-            raise ProtocolError(f"{path}: {value} out of range [{spec.lo}, {spec.hi}]")
-        return value
-    if k == "str":
-        if not isinstance(value, str) or len(value) > spec.max_len:
-            raise ProtocolError(f"{path}: expected string of at most {spec.max_len} chars")
-        if spec.choices is not None and value not in spec.choices:
-            raise ProtocolError(f"{path}: {value!r} not one of {spec.choices}")
-        return value
-    if k == "bytes":
-        if not isinstance(value, (bytes, bytearray)) or len(value) > spec.max_len:
-            raise ProtocolError(f"{path}: expected bytes")
-        return bytes(value)
-    if k in ("floats", "ints", "strs"):
-        if not isinstance(value, (list, tuple)) or len(value) > spec.max_len:
-            raise ProtocolError(f"{path}: expected list")
-        if spec.n is not None and len(value) != spec.n:
-            raise ProtocolError(f"{path}: expected {spec.n} items, got {len(value)}")
-        if k == "strs":
-            if set(map(type, value)) <= _STR_ONLY \
-                    and max(map(len, value), default=0) <= _ID_ITEM.max_len:
-                return list(value)
-            return [_check(_ID_ITEM, x, f"{path}[{i}]") for i, x in enumerate(value)]
-        if spec.cols is not None:
-            if not set(map(type, value)) <= _ROW_TYPES or set(map(len, value)) - {spec.cols}:
-                raise ProtocolError(f"{path}: expected rows of {spec.cols} numbers")
-            _numbers(list(itertools.chain.from_iterable(value)), k == "ints", spec, path)
-            return [list(r) for r in value]
-        _numbers(value, k == "ints", spec, path)
-        return list(value)
-    if k == "map":
-        if not isinstance(value, dict) or len(value) > spec.max_len:
-            raise ProtocolError(f"{path}: expected map")
-        if spec.values is not None and spec.values.kind in ("floats", "ints"):
-            out = _number_map(spec.values, value, path)
-            if out is not None:
-                return out
-        out = {}
-        for key, val in value.items():
-            if not isinstance(key, str) or len(key) > _MAX_ID_LEN:
-                raise ProtocolError(f"{path}: bad key")
-            out[key] = _check(spec.values, val, f"{path}.{key}") if spec.values \
-                else _free_form(val, f"{path}.{key}")
-        return out
-    raise ProtocolError(f"{path}: unknown schema kind {k}")  # pragma: no cover - schema bug
-
-
-def _number_map(vs: F, value: dict, path: str) -> dict | None:
-    """A map of number lists checked in one pass over all its numbers (hot: every sense's link
-    row, the link table's rows, the truth's substeps; item by item they cost the world 16 %
-    of its CPU). None when anything is off: the item-by-item pass then names what."""
-    if not set(map(type, value)) <= _STR_ONLY or max(map(len, value), default=0) > _MAX_ID_LEN:
-        return None
-    rows = list(value.values())
-    if not set(map(type, rows)) <= _ROW_TYPES:
-        return None
-    lens = set(map(len, rows))
-    if max(lens, default=0) > vs.max_len or (vs.n is not None and lens - {vs.n}):
-        return None
-    flat = list(itertools.chain.from_iterable(rows))
-    if vs.cols is not None:
-        if not set(map(type, flat)) <= _ROW_TYPES or set(map(len, flat)) - {vs.cols}:
-            return None
-        flat = list(itertools.chain.from_iterable(flat))
-    try:
-        _numbers(flat, vs.kind == "ints", vs, path)
-    except ProtocolError:
-        return None
-    if vs.cols is not None:
-        return {key: [list(r) for r in val] for key, val in value.items()}
-    return {key: list(val) for key, val in value.items()}
-
-
+# the fields whose values may be any tree: _free_form checks them after the typed pass
+_FREE_FIELDS = {"events": ("detail",), "faults": ("groups", "pairs"),
+                "config": ("agent", "world")}
+_DECODERS = {name: msgspec.msgpack.Decoder(t) for name, t in SCHEMAS.items()}
+_FIELDS = {name: tuple(t.__annotations__) for name, t in SCHEMAS.items()}
+_ENCODER = msgspec.msgpack.Encoder()
+_ANY = msgspec.msgpack.Decoder()
 _MAX_DEPTH = 16     # nesting of a free-form field (config sections, event details)
+_FREE_TYPES = (str, int, float, bool, bytes, type(None))
 
 
-def _free_form(value, path: str, depth: int = 0):
-    """A field without a schema (the config's sections, an event's detail) may hold any
-    msgpack tree, but no NaN or infinity anywhere and no deeper than _MAX_DEPTH: every
-    number in it ends up in someone's arithmetic."""
+def _free_form(value, path: str, depth: int = 0, finite: bool = True,
+               max_depth: int = _MAX_DEPTH) -> None:
+    """A free-form field may hold any msgpack tree of plain values, string-keyed maps and
+    lists, but no NaN or infinity anywhere (every number in it ends up in someone's
+    arithmetic), no extension types, and no deeper than _MAX_DEPTH."""
     if isinstance(value, float):
-        if not math.isfinite(value):
+        if finite and not math.isfinite(value):
             raise ProtocolError(f"{path}: not finite")
-    elif isinstance(value, (list, tuple, dict)):
-        if depth >= _MAX_DEPTH:
-            raise ProtocolError(f"{path}: nested deeper than {_MAX_DEPTH}")
-        items = value.values() if isinstance(value, dict) else value
+    elif isinstance(value, (list, dict)):
+        if depth >= max_depth:
+            raise ProtocolError(f"{path}: nested deeper than {max_depth}")
+        if isinstance(value, dict):
+            if not all(type(k) is str for k in value):
+                raise ProtocolError(f"{path}: a map key is not a string")
+            items = value.values()
+        else:
+            items = value
         for i, v in enumerate(items):
-            if isinstance(v, (float, list, tuple, dict)):
-                _free_form(v, f"{path}[{i}]", depth + 1)
-    return value
+            _free_form(v, f"{path}[{i}]", depth + 1, finite, max_depth)
+    elif not isinstance(value, _FREE_TYPES):
+        raise ProtocolError(f"{path}: {type(value).__name__} is not a plain value")
+
+
+def _checked(msg_type: str, msg: dict) -> dict:
+    """What the typed pass cannot say: free-form trees, and ids fit for key expressions."""
+    for name in _FREE_FIELDS.get(msg_type, ()):
+        if name in msg:
+            _free_form(msg[name], f"{msg_type}.{name}")
+    if "id" in msg and not valid_agent_id(msg["id"]):
+        raise ProtocolError(f"{msg_type}.id: not a valid agent id")
+    return msg
 
 
 def validate(msg_type: str, obj) -> dict:
-    """Check `obj` against the schema of `msg_type`; return the cleaned copy or raise."""
-    schema = SCHEMAS[msg_type]
-    if not isinstance(obj, dict):
-        raise ProtocolError(f"{msg_type}: payload is not a map")
-    if obj.get(VERSION_KEY) != SCHEMA_VERSION:
-        raise ProtocolError(f"{msg_type}: schema version {obj.get(VERSION_KEY)!r}, "
-                            f"expected {SCHEMA_VERSION}")
-    out = {VERSION_KEY: SCHEMA_VERSION}
-    for name, spec in schema.items():
-        if name not in obj or obj[name] is None:
-            if spec.required:
-                raise ProtocolError(f"{msg_type}.{name}: missing")
-            continue
-        out[name] = _check(spec, obj[name], f"{msg_type}.{name}")
-    if "id" in schema and not valid_agent_id(out["id"]):
-        raise ProtocolError(f"{msg_type}.id: not a valid agent id")
-    return out
+    """Check the Python message `obj` against the schema of `msg_type`; return the cleaned
+    copy (numbers of float fields as floats, lists as lists) or raise ProtocolError."""
+    try:
+        return _checked(msg_type, msgspec.convert(obj, SCHEMAS[msg_type]))
+    except msgspec.ValidationError as exc:
+        raise ProtocolError(f"{msg_type}: {exc}") from None
 
 
 def encode(msg_type: str, **fields) -> bytes:
-    """Build, validate and pack a message. Raises ProtocolError: a bug in the sender."""
-    msg = validate(msg_type, {VERSION_KEY: SCHEMA_VERSION, **fields})
-    return msgpack.packb(msg, use_bin_type=True)
+    """Pack a message, keys in schema order, fields that are None left out; the bytes are then
+    decoded with the schema, so a message that would be dropped is never sent. Raises
+    ProtocolError: a bug in the sender."""
+    msg = {VERSION_KEY: SCHEMA_VERSION}
+    for name in _FIELDS[msg_type][1:]:
+        value = fields.get(name)
+        if value is not None:
+            msg[name] = value
+    try:
+        payload = _ENCODER.encode(msg)
+        _checked(msg_type, _DECODERS[msg_type].decode(payload))
+    except (msgspec.ValidationError, msgspec.EncodeError, TypeError, OverflowError) as exc:
+        raise ProtocolError(f"{msg_type}: {exc}") from None
+    return payload
 
 
 def unpack(payload: bytes):
-    """msgpack -> Python, with limits so a hostile payload cannot exhaust memory."""
+    """msgpack -> Python without a schema (a reader that does not know the type): plain values,
+    lists and string-keyed maps only, as JSON could hold them (NaN aside). Raises on anything
+    else."""
     if len(payload) > MAX_PAYLOAD:
         raise ProtocolError("payload too large")
-    return msgpack.unpackb(payload, raw=False, strict_map_key=True, use_list=True,
-                           max_bin_len=MAX_PAYLOAD, max_str_len=MAX_PAYLOAD,
-                           max_array_len=200_000, max_map_len=100_000, max_ext_len=0)
+    obj = _ANY.decode(payload)
+    _free_form(obj, "payload", finite=False, max_depth=64)
+    return obj
+
+
+class _Stamped(TypedDict, total=False):
+    t: float
+
+
+_STAMP = msgspec.msgpack.Decoder(_Stamped)
+
+
+def sim_time(payload: bytes) -> float | None:
+    """The sim time `t` a payload of any type claims, without decoding the rest of it; None
+    when it is not a map with a number under `t`. Never raises."""
+    try:
+        return _STAMP.decode(payload).get("t")
+    except Exception:  # noqa: BLE001 - hostile input may raise anything
+        return None
 
 
 @dataclass
@@ -425,8 +406,10 @@ class DropCounter:
 def decode(msg_type: str, payload: bytes, drops: DropCounter | None = None) -> dict | None:
     """Unpack and validate; on any failure count it in `drops` and return None. Never raises."""
     try:
-        return validate(msg_type, unpack(bytes(payload)))
-    except Exception as exc:  # noqa: BLE001 - hostile input may raise anything inside msgpack
+        if len(payload) > MAX_PAYLOAD:
+            raise ProtocolError("payload too large")
+        return _checked(msg_type, _DECODERS[msg_type].decode(payload))
+    except Exception as exc:  # noqa: BLE001 - hostile input may raise anything
         if drops is not None:
             drops.dropped[msg_type] += 1
             drops.last_error = f"{type(exc).__name__}: {exc}"[:200]
@@ -436,8 +419,8 @@ def decode(msg_type: str, payload: bytes, drops: DropCounter | None = None) -> d
 def encode_join(versions: dict) -> bytes:
     """The payload of an agent's config query: its protocol and Zenoh versions. Not versioned
     like the messages (no "ver"): a world of any protocol must be able to read it."""
-    return msgpack.packb({"protocol": int(versions["protocol"]), "zenoh": str(versions["zenoh"])},
-                         use_bin_type=True)
+    return _ENCODER.encode({"protocol": int(versions["protocol"]),
+                            "zenoh": str(versions["zenoh"])})
 
 
 def decode_join(payload: bytes, drops: DropCounter | None = None) -> tuple[int, str] | None:
@@ -467,51 +450,11 @@ def schema_version_of(payload: bytes) -> int | None:
 
 
 def json_schema(msg_type: str) -> dict:
-    """A JSON Schema of a message type (the MCAP recorder registers one per channel)."""
-
-    def conv(spec: F) -> dict:
-        k = spec.kind
-        num = {}
-        if spec.lo is not None:
-            num["minimum"] = spec.lo
-        if spec.hi is not None:
-            num["maximum"] = spec.hi
-        if k == "any":
-            return {}
-        if k == "bool":
-            return {"type": "boolean"}
-        if k == "int":
-            return {"type": "integer", **num}
-        if k == "float":
-            return {"type": "number", **num}
-        if k == "str":
-            s = {"type": "string", "maxLength": spec.max_len}
-            if spec.choices:
-                s["enum"] = list(spec.choices)
-            return s
-        if k == "bytes":
-            return {"type": "string", "contentEncoding": "base64"}
-        if k in ("floats", "ints", "strs"):
-            item = {"floats": {"type": "number", **num}, "ints": {"type": "integer", **num},
-                    "strs": {"type": "string"}}[k]
-            if spec.cols is not None:
-                item = {"type": "array", "items": {"type": "number", **num},
-                        "minItems": spec.cols, "maxItems": spec.cols}
-            arr = {"type": "array", "items": item}
-            if spec.n is not None:
-                arr.update(minItems=spec.n, maxItems=spec.n)
-            return arr
-        if k == "map":
-            return {"type": "object",
-                    "additionalProperties": conv(spec.values) if spec.values else {}}
-        raise ValueError(k)  # pragma: no cover
-
-    schema = SCHEMAS[msg_type]
-    return {
-        "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "title": f"agv.{msg_type}.v{SCHEMA_VERSION}",
-        "type": "object",
-        "properties": {VERSION_KEY: {"const": SCHEMA_VERSION},
-                       **{name: conv(spec) for name, spec in schema.items()}},
-        "required": [VERSION_KEY] + [n for n, s in schema.items() if s.required],
-    }
+    """A JSON Schema of a message type, from its msgspec type (the MCAP recorder registers one
+    per channel)."""
+    schema = msgspec.json.schema(SCHEMAS[msg_type])
+    body = schema["$defs"][schema["$ref"].rsplit("/", 1)[1]]
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema",
+            "title": f"agv.{msg_type}.v{SCHEMA_VERSION}",
+            **{k: v for k, v in body.items() if k != "title"},
+            **({"$defs": schema["$defs"]} if len(schema["$defs"]) > 1 else {})}

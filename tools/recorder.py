@@ -54,13 +54,10 @@ def schema_name(msg_type: str) -> str:
 
 
 def _sim_time_ns(payload: bytes) -> int | None:
-    """The message's own sim time `t` in ns, or None (faults, config, non-msgpack)."""
-    try:
-        obj = protocol.unpack(payload)
-    except Exception:  # noqa: BLE001 - a hostile payload is recorded as it came
-        return None
-    t = obj.get("t") if isinstance(obj, dict) else None
-    if isinstance(t, (int, float)) and not isinstance(t, bool) and 0 <= t < 1e9:
+    """The message's own sim time `t` in ns, or None (faults, config, non-msgpack: a hostile
+    payload is recorded as it came)."""
+    t = protocol.sim_time(payload)
+    if t is not None and 0 <= t < 1e9:
         return round(t * 1e9)
     return None
 

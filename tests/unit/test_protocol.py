@@ -136,30 +136,32 @@ def test_free_form_fields_reject_absurd_nesting():
     assert protocol.decode("events", payload, DropCounter()) is None
 
 
-@pytest.mark.parametrize("bad, where", [
-    ({"agv1": [0.1, 5.0], "agv2": [0.1, float("nan")]}, "sense.hear.agv2"),
-    ({"agv1": [0.1, 5.0], "agv2": [0.1]}, "sense.hear.agv2"),
-    ({"agv1": [0.1, 5.0], "agv2": [0.1, -1.0]}, "sense.hear.agv2"),
-    ({"agv1": [0.1, 5.0], "agv2": "x"}, "sense.hear.agv2"),
-    ({"agv1": [0.1, 5.0], "agv2": [True, 1.0]}, "sense.hear.agv2"),
+@pytest.mark.parametrize("bad", [
+    {"agv1": [0.1, 5.0], "agv2": [0.1, float("nan")]},
+    {"agv1": [0.1, 5.0], "agv2": [0.1]},
+    {"agv1": [0.1, 5.0], "agv2": [0.1, -1.0]},
+    {"agv1": [0.1, 5.0], "agv2": "x"},
+    {"agv1": [0.1, 5.0], "agv2": [True, 1.0]},
 ])
-def test_a_bad_link_row_is_named_though_rows_are_checked_in_one_pass(bad, where):
-    msg = {protocol.VERSION_KEY: protocol.SCHEMA_VERSION, "tick": 1, "t": 0.1, "enc": [0, 0], "hear": bad}
-    with pytest.raises(protocol.ProtocolError, match=where):
+def test_a_bad_link_row_is_named(bad):
+    msg = {VERSION_KEY: SCHEMA_VERSION, "tick": 1, "t": 0.1, "enc": [0, 0], "hear": bad}
+    with pytest.raises(protocol.ProtocolError, match=r"^sense: .* at `\$\.hear\[\.\.\.\]"):
         protocol.validate("sense", msg)
+    assert protocol.decode("sense", msgpack.packb(msg)) is None
 
 
-def test_number_maps_and_id_lists_come_back_as_fresh_lists():
+def test_validated_messages_are_fresh_lists_with_float_fields_as_floats():
     hear = {"agv1": (0.1, 5), "agv2": [0.0, 0.0]}
     sub = {"agv1": [(1.0, 2.0, 0.5), [1.1, 2.0, 0.5]]}
-    sense = protocol.validate("sense", {protocol.VERSION_KEY: protocol.SCHEMA_VERSION, "tick": 1, "t": 0.1,
-                                 "enc": [0, 0], "hear": hear, "near": ("agv1", "agv2")})
-    assert sense["hear"] == {"agv1": [0.1, 5], "agv2": [0.0, 0.0]}
+    sense = protocol.validate("sense", {VERSION_KEY: SCHEMA_VERSION, "tick": 1, "t": 0.1,
+                                        "enc": [0, 0], "hear": hear, "near": ("agv1", "agv2")})
+    assert sense["hear"] == {"agv1": [0.1, 5.0], "agv2": [0.0, 0.0]}
+    assert type(sense["hear"]["agv1"][1]) is float
     assert sense["near"] == ["agv1", "agv2"] and sense["hear"]["agv2"] is not hear["agv2"]
-    truth = protocol.validate("truth", {protocol.VERSION_KEY: protocol.SCHEMA_VERSION, "tick": 1, "t": 0.1,
-                                 "agents": {"agv1": [1, 2, 0, 0, 0]}, "sub": sub})
+    truth = protocol.validate("truth", {VERSION_KEY: SCHEMA_VERSION, "tick": 1, "t": 0.1,
+                                        "agents": {"agv1": [1, 2, 0, 0, 0]}, "sub": sub})
     assert truth["sub"] == {"agv1": [[1.0, 2.0, 0.5], [1.1, 2.0, 0.5]]}
-    with pytest.raises(protocol.ProtocolError, match=r"truth.sub.agv1"):
+    with pytest.raises(protocol.ProtocolError, match=r"length >= 3 - at `\$\.sub"):
         protocol.validate("truth", {**truth, "sub": {"agv1": [[1.0, 2.0]]}})
-    with pytest.raises(protocol.ProtocolError, match=r"sense.near\[1\]"):
+    with pytest.raises(protocol.ProtocolError, match=r"at `\$\.near\[1\]`"):
         protocol.validate("sense", {**sense, "near": ["agv1", "x" * 1000]})
