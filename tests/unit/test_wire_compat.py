@@ -49,9 +49,17 @@ def test_the_encoder_writes_the_old_bytes_byte_for_byte():
         assert protocol.encode(m.msg_type, **fields) == m.data, m.key
 
 
+def common(new, old):
+    """`new` restricted to the keys `old` has, recursively: a summary of today's code may hold
+    fields the recording's code did not write yet."""
+    if isinstance(new, dict) and isinstance(old, dict):
+        return {k: common(new[k], old[k]) for k in old}
+    return new
+
+
 def test_the_old_log_summarises_as_its_own_run_did():
-    recorded = json.loads((FIXTURES / "wire-v1.summary.json").read_text())
-    assert without_timing(summarize(LOG)) == without_timing(recorded)
+    recorded = without_timing(json.loads((FIXTURES / "wire-v1.summary.json").read_text()))
+    assert common(without_timing(summarize(LOG)), recorded) == recorded
 
 
 @pytest.mark.parametrize("hostile", [
