@@ -190,7 +190,7 @@ class AgentBrain:
         cycle_ms = (time.perf_counter() - t0) * 1e3
         cpu_end = time.thread_time()
         for stage, ms in zip(STAGES, (cpu_plan - cpu_map, cpu_track - cpu_plan,
-                                      cpu_end - cpu_track, cpu_end - cpu0)):
+                                      cpu_end - cpu_track, cpu_end - cpu0), strict=True):
             c.stage_cpu_ms[stage].add(ms * 1e3)
         c.cycle_ms.add(cycle_ms)
         state = {

@@ -212,9 +212,10 @@ def print_table(rows: list[dict], stream=sys.stdout) -> None:
             "makespan_s_mean", "path_length_m_mean", "tracking_error_m_mean",
             "control_effort_mean"]
     widths = [max(len(c), *(len(str(r[c])) for r in rows)) for c in cols]
-    print("  ".join(c.ljust(w) for c, w in zip(cols, widths)), file=stream)
+    print("  ".join(c.ljust(w) for c, w in zip(cols, widths, strict=True)), file=stream)
     for r in rows:
-        print("  ".join(str(r[c]).ljust(w) for c, w in zip(cols, widths)), file=stream)
+        print("  ".join(str(r[c]).ljust(w) for c, w in zip(cols, widths, strict=True)),
+              file=stream)
 
 
 def main(args) -> int:

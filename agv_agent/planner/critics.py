@@ -78,9 +78,9 @@ class HeadingCritic(Critic):
     """heading(v, w) = pi - |angle between the end heading and the bearing to the goal|.
 
     Evaluated at the trajectory end (classic DWA); the bearing is taken to `cand.aim` (a carrot
-    on the map's shortest path, see navigation.py) when the planner sets one. A trajectory that passes within the goal
-    tolerance scores the maximum pi: evaluating the far end of a trajectory that overshoots the
-    goal would reward swinging around it (orbiting).
+    on the map's shortest path, see navigation.py) when the planner sets one. A trajectory that
+    passes within the goal tolerance scores the maximum pi: evaluating the far end of a
+    trajectory that overshoots the goal would reward swinging around it (orbiting).
     """
 
     name = "heading"
@@ -132,8 +132,8 @@ class ObstacleCritic(Critic):
     followed by a straight line along its end heading, traced to D metres whatever the speed:
     slow samples near an obstacle still tell "towards it" from "past it", and a turn in place is
     judged by the way out along its final heading, so a stopped AGV facing an obstacle turns
-    away from it instead of waiting (classic DWA's local minimum). `dist_mode = "clearance"` uses instead the smallest
-    clearance of the timed rollout, capped at D.
+    away from it instead of waiting (classic DWA's local minimum). `dist_mode = "clearance"` uses
+    instead the smallest clearance of the timed rollout, capped at D.
 
     Constraints: `collision` (the timed rollout touches an obstacle within the horizon) and
     `admissible` (eq 11: braking within dist). While recovering only the first
