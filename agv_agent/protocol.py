@@ -141,6 +141,7 @@ def valid_agent_id(agent: str) -> bool:
 # NotRequired: absent on the wire when not set, and a nil there is dropped like any bad value.
 _BIG = 1e6            # metres, m/s: anything beyond this is not a warehouse
 _MAX_ITEMS = 100_000  # items of any list, map or string without a tighter bound
+_Key = Annotated[str, Meta(max_length=_MAX_ID_LEN)]
 
 
 def _num(kind: type, lo: float | None = None, hi: float | None = None):
@@ -155,7 +156,6 @@ def _map(value, max_len: int = _MAX_ITEMS):
     return Annotated[dict[_Key, value], Meta(max_length=max_len)]
 
 
-_Key = Annotated[str, Meta(max_length=_MAX_ID_LEN)]
 _Id = Annotated[str, Meta(max_length=_MAX_ID_LEN)]
 _Tick = _num(int, 0, 2**62)
 _Time = _num(float, 0.0, 1e9)
