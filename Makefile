@@ -56,13 +56,17 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 
 # The floors in pyproject.toml are claims: install the lowest version of every direct
-# dependency they allow (and the newest of everything else) and run the unit tests on them.
+# dependency they allow (and the newest of everything else) and run the unit tests on them,
+# and the integration tests that run a world and agents over Zenoh (the unit tests barely
+# touch Zenoh, the floor a LAN fleet depends on most).
+LOWEST_TESTS := tests/unit tests/integration/test_version_handshake.py \
+	tests/integration/test_recorder_failure.py tests/integration/test_no_orphans.py
 lowest: $(STAMP)
 	rm -rf $(LOWEST)
 	$(BIN)/uv venv --quiet --python $(BIN)/python $(LOWEST)
 	VIRTUAL_ENV=$(LOWEST) $(BIN)/uv pip install --quiet --resolution lowest-direct -e '.[test]'
-	VIRTUAL_ENV=$(LOWEST) $(BIN)/uv pip list --quiet | grep -E -i '^(eclipse-zenoh|numpy|mcap|rerun-sdk|numba|msgspec) '
-	$(LOWEST)/bin/python -m pytest -q -p no:cacheprovider tests/unit
+	VIRTUAL_ENV=$(LOWEST) $(BIN)/uv pip list --quiet | grep -E -i '^(eclipse-zenoh|numpy|mcap|rerun-sdk|numba|msgspec|shapely) '
+	$(LOWEST)/bin/python -m pytest -q -p no:cacheprovider $(LOWEST_TESTS)
 
 bench: $(STAMP)
 	$(BIN)/agv-fleet bench planner
