@@ -261,7 +261,7 @@ class FoxgloveScene:
             np.fill_diagonal(gap, np.inf)
             nearest = gap.min(axis=1)
             out.append(("/fleet/gaps", {"min_m": float(nearest.min()),
-                                        "agents": {i: float(g) for i, g in zip(ids, nearest)}}))
+                                        "agents": {i: float(g) for i, g in zip(ids, nearest, strict=True)}}))
         return out
 
     def _body(self, a: str, t: float) -> fm.SceneUpdate:

@@ -22,6 +22,7 @@ import zenoh
 from agv_tools.summary import SummaryBuilder
 
 from agv_agent import protocol
+from agv_agent.lifeline import Lifeline
 from agv_agent.protocol import DropCounter, Keys
 from agv_agent.transport import zenoh_config
 from world_sim.scenario import Scenario
@@ -99,14 +100,16 @@ class Fleet:
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs = opts.out / "logs"
+        self.lifeline = Lifeline()      # the children end when this process ends, by any signal
 
     def _spawn(self, name: str, argv: list[str]) -> None:
         self.logs.mkdir(parents=True, exist_ok=True)
-        log = open(self.logs / f"{name}.log", "wb")
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        self.procs[name] = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
-                                            stdin=subprocess.DEVNULL, env=env)
-        log.close()
+        argv = [*argv, "--lifeline", str(self.lifeline.fd)]
+        with open(self.logs / f"{name}.log", "wb") as log:
+            self.procs[name] = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
+                                                stdin=subprocess.DEVNULL, env=env,
+                                                pass_fds=(self.lifeline.fd,))
 
     def start(self) -> None:
         o = self.opts
@@ -173,7 +176,9 @@ class Fleet:
                 time.sleep(0.05)
             if not self.running():
                 break
-        return {n: p.wait() for n, p in self.procs.items()}
+        exits = {n: p.wait() for n, p in self.procs.items()}
+        self.lifeline.close()
+        return exits
 
 
 # Measured on a 2-core box (README "big-fleet profile"): with the default profile a realtime
@@ -305,6 +310,7 @@ def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[in
                 watch.recorder.close()
             for v in viewers:
                 v.close()
+    errors = _recording_errors(watch.recorder)
     if code == EXIT_OK:
         with watch.cond:
             summary = watch.builder.summary()
@@ -314,12 +320,34 @@ def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[in
         summary["timing"]["wall_s"] = round(wall, 3)
         summary["timing"]["rtf"] = round(summary["sim_time_s"] / max(1e-9, wall), 2)
         summary["exit_codes"] = exits
+        if watch.recorder is not None:
+            summary["timing"]["recorder"] = watch.recorder.stats()
+        if errors:
+            summary["errors"] = errors
         (opts.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         from agv_tools.plot import plot_run
 
         with watch.cond:
             plot_run(watch.builder, opts.out / "trajectories.png")
+    if errors and code == EXIT_OK:
+        code = EXIT_INTERNAL      # the run completed, but its log is not all of it
     return code, summary
+
+
+def _recording_errors(recorder) -> list[str]:
+    """Say on stderr what the recording lost; the errors for summary.json."""
+    if recorder is None:
+        return []
+    if recorder.dropped:
+        print(f"warning: the recorder dropped {recorder.dropped} messages (its queue was full); "
+              f"{recorder.path} lacks them", file=sys.stderr)
+    if recorder.error is None:
+        return []
+    print(f"error: recording {recorder.path} failed: {recorder.error}. It holds what was written "
+          f"before the failure: read it as it is, or `agv-fleet record --recover "
+          f"{recorder.path} OUT.mcap` for a complete file", file=sys.stderr)
+    return [f"recording {recorder.path.name} failed: {recorder.error} "
+            f"({recorder.written} messages written, {recorder.dropped} dropped)"]
 
 
 def _watch_run(fleet: Fleet, watch: _Watch, opts: RunOptions, stop: threading.Event) -> int:
@@ -327,6 +355,7 @@ def _watch_run(fleet: Fleet, watch: _Watch, opts: RunOptions, stop: threading.Ev
     last_print = 0.0
     n = len(fleet.sc.agents)
     tty = sys.stderr.isatty()
+    told_recorder = False
     while True:
         with watch.cond:
             watch.cond.wait(0.2)
@@ -342,6 +371,10 @@ def _watch_run(fleet: Fleet, watch: _Watch, opts: RunOptions, stop: threading.Ev
         if stop.is_set():
             print("\ninterrupted: stopping the fleet", file=sys.stderr)
             return EXIT_INTERRUPTED
+        if watch.recorder is not None and watch.recorder.error and not told_recorder:
+            told_recorder = True
+            print(f"\nerror: recording stopped at t={t:.1f} s: {watch.recorder.error}; the run "
+                  "goes on", file=sys.stderr)
         with watch.cond:
             todo, watch.process_faults = watch.process_faults, []
         for phase, d in todo:

@@ -202,7 +202,7 @@ class FleetLogger:
 
     def _on_truth(self, m: dict) -> None:
         z, h = self.p.line_z, self.p.body_height
-        for agent, (x, y, th, v, w) in m["agents"].items():
+        for agent, (x, y, th, _v, _w) in m["agents"].items():
             self.pose[agent] = (x, y, th)
             c = self._col(agent)
             r = self.radius.get(agent, 0.2)
@@ -229,7 +229,7 @@ class FleetLogger:
                 - rad[:, None] - rad[None, :]
             np.fill_diagonal(gap, np.inf)
             nearest = gap.min(axis=1)
-            for i, g in zip(ids, nearest):
+            for i, g in zip(ids, nearest, strict=True):
                 self._log(f"plots/separation/{i}", rr.Scalars([float(g)]))
             self.min_sep = min(self.min_sep, float(nearest.min()))
 
@@ -381,11 +381,8 @@ def render_snapshot(src: Path, png: Path, at: float | None = None,
     """The viewer's picture without the viewer: a matplotlib PNG of the same entities at sim
     time `at` (default: the middle of the run) - map, trails, poses with headings, DWA and MPC
     paths, V_d regions, radio links, collisions - beside the v, omega and separation plots."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from agv_tools.recorder import McapLog
+    from matplotlib.figure import Figure
     from matplotlib.patches import Circle, Polygon
 
     p = params or ViewerParams()
@@ -419,7 +416,7 @@ def render_snapshot(src: Path, png: Path, at: float | None = None,
         elif kind == "links":
             links = msg["hear"]
     info = start.get("agents_info") or {}
-    fig = plt.figure(figsize=(13, 7), dpi=100)
+    fig = Figure(figsize=(13, 7), dpi=100)      # not pyplot: its global state is not thread-safe
     grid = fig.add_gridspec(3, 2, width_ratios=[1.35, 1])
     ax = fig.add_subplot(grid[:, 0])
     if start.get("bounds"):
@@ -494,7 +491,6 @@ def render_snapshot(src: Path, png: Path, at: float | None = None,
     sep.grid(True, alpha=0.3)
     fig.tight_layout()
     fig.savefig(png)
-    plt.close(fig)
     return {"snapshot": str(png), "at": round(at, 2)}
 
 
@@ -509,7 +505,7 @@ def _separation_series(msgs, info) -> dict:
         gap = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1)) \
             - rad[:, None] - rad[None, :]
         np.fill_diagonal(gap, np.inf)
-        for i, g in zip(ids, gap.min(axis=1)):
+        for i, g in zip(ids, gap.min(axis=1), strict=True):
             ts, gs = out.setdefault(i, ([], []))
             ts.append(msg["t"])
             gs.append(float(g))

@@ -75,7 +75,7 @@ def occupancy_polygons(occupied: np.ndarray, origin, resolution: float,
     contours, hierarchy = cv2.findContours(occ, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
     eps = (0.25 * resolution if tolerance is None else tolerance) / resolution
     out = []
-    for c, (_, _, _, parent) in zip(contours, hierarchy[0]):
+    for c, (_, _, _, parent) in zip(contours, hierarchy[0], strict=True):
         pts = cv2.approxPolyDP(c, eps, True).reshape(-1, 2).astype(float)
         if len(pts) < 3 or abs(signed_area(pts)) < 0.5:
             (cx, cy), (w, h), angle = cv2.minAreaRect(c)     # grown by a cell: its cells' extent

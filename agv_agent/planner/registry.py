@@ -75,7 +75,7 @@ def planner_class(kind: str):
         sys.path.append(cwd)
     try:
         module = importlib.import_module(module_name)
-    except Exception as exc:     # the user's module may fail in any way while importing
+    except Exception as exc:  # noqa: BLE001 (a user's module may fail in any way on import)
         raise PlannerConfigError("kind", f"{kind!r}: cannot import {module_name!r} "
                                          f"({type(exc).__name__}: {exc}); choices: "
                                          f"{choices_text()}") from None

@@ -133,7 +133,7 @@ def test_ros2_export_decodes_with_both_readers_to_the_logs_values(recorded, tmp_
     for reader in (a, b):
         odom = reader["/agv1/odom"]
         assert len(odom) == len(states)
-        for (t, _, o), (m, s) in zip(odom, states):
+        for (t, _, o), (m, s) in zip(odom, states, strict=True):
             assert t == m.log_time_ns
             assert o.header.stamp.sec + o.header.stamp.nanosec * 1e-9 == pytest.approx(s["t"])
             assert (o.pose.pose.position.x, o.pose.pose.position.y) == (s["pose"][0],
@@ -208,7 +208,7 @@ def foxglove_client(port: int, want: set, fleet: subprocess.Popen, timeout: floa
                 if op.get("op") == "advertise":
                     new = [{"id": len(subs) + i + 1, "channelId": c["id"]}
                            for i, c in enumerate(op["channels"])]
-                    for s, c in zip(new, op["channels"]):
+                    for s, c in zip(new, op["channels"], strict=True):
                         subs[s["id"]] = c
                     ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
             elif frame[0] == 1:                      # message data

@@ -47,7 +47,7 @@ def test_a_user_planner_module_in_the_working_directory_drives_every_agent_proce
     out = tmp_path / "run"
     p = subprocess.run([sys.executable, "-m", "agv_tools.cli", "run", "pillar", "--out",
                         str(out), "--quiet", "--map", "prior", "--planner",
-                        "my_planners:HalfSpeed"], cwd=tmp_path, capture_output=True,
+                        "my_planners:HalfSpeed"], cwd=tmp_path, capture_output=True, check=False,
                        text=True, timeout=RUN_TIMEOUT_S,
                        env=dict(os.environ, PYTHONUNBUFFERED="1"))
     assert p.returncode == 0, p.stderr

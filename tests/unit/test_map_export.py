@@ -2,6 +2,7 @@
 import shutil
 
 import cv2
+import msgpack
 import numpy as np
 import pytest
 from agv_tools.cli import main as cli_main
@@ -29,7 +30,7 @@ def test_a_bad_map_message_is_dropped_and_counted(change):
     fields = dict(id="agv1", tick=1, t=0.1, resolution=0.05, origin=[0.0, 0.0], width=2,
                   height=2, cells=map_codec.encode_cells(np.zeros((2, 2), np.uint8)))
     fields.update(change)
-    raw = protocol.msgpack.packb({protocol.VERSION_KEY: 1, **fields}, use_bin_type=True)
+    raw = msgpack.packb({protocol.VERSION_KEY: 1, **fields}, use_bin_type=True)
     drops = protocol.DropCounter()
     assert protocol.decode("map", raw, drops) is None and drops.dropped["map"] == 1
 

@@ -103,7 +103,7 @@ def test_map_polygons_follow_the_occupied_cells_and_leave_a_walled_room_free():
 def _edge_distance(polys, pts):
     best = np.full(len(pts), np.inf)
     for p in polys:
-        for a, b in zip(p, np.roll(p, -1, axis=0)):
+        for a, b in zip(p, np.roll(p, -1, axis=0), strict=True):
             ab = b - a
             t = np.clip(((pts - a) @ ab) / max(float(ab @ ab), 1e-300), 0.0, 1.0)
             best = np.minimum(best, np.hypot(*(pts - a - t[:, None] * ab).T))

@@ -161,7 +161,7 @@ def test_a_planner_that_cannot_take_the_scenarios_critics_is_refused_on_override
 
 def _cli(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "agv_tools.cli", *args], capture_output=True,
-                          text=True, timeout=120, cwd=cwd)
+                          text=True, timeout=120, cwd=cwd, check=False)
 
 
 def test_the_cli_refuses_bad_planners_with_exit_2_and_one_line(tmp_path):
