@@ -260,8 +260,8 @@ class FoxgloveScene:
                 - rad[:, None] - rad[None, :]
             np.fill_diagonal(gap, np.inf)
             nearest = gap.min(axis=1)
-            out.append(("/fleet/gaps", {"min_m": float(nearest.min()),
-                                        "agents": {i: float(g) for i, g in zip(ids, nearest, strict=True)}}))
+            gaps = {i: float(g) for i, g in zip(ids, nearest, strict=True)}
+            out.append(("/fleet/gaps", {"min_m": float(nearest.min()), "agents": gaps}))
         return out
 
     def _body(self, a: str, t: float) -> fm.SceneUpdate:

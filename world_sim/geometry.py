@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agv_agent.mapping.prior import Bounds  # noqa: F401 (re-exported: the floor's edges)
+from agv_agent.mapping.prior import Bounds
 
 
 @dataclass(frozen=True)
