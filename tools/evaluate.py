@@ -7,11 +7,15 @@
   agv-fleet eval random  --n 50 --agents 4-8    seeded random pillar fields, crossing goals
   agv-fleet eval dropout [--n 10]               paper + random suites with 30 % loss, blackouts
   agv-fleet eval warehouse --agents 8 [--n 5]   generated warehouse floors (seeds 0..n-1)
+  agv-fleet eval crossings [--n 2] [--cases ...] AGVs getting past each other: open floors
+                                                 and one-lane doors and aisles (crossings.py)
 
 --planners applies to every suite: each planner runs the same scenarios with the same seeds,
 and the one table has a row per scenario and planner. Each writes DIR/eval_<suite>.csv (one
-row a run) and DIR/eval_<suite>.json (rows + the table), and prints the table. Every run is
-a real `agv-fleet run` (world + one process per AGV).
+row a run) and DIR/eval_<suite>.json (rows, the table, and the command, commit, date and
+machine it ran on), and prints the table. Every run is a real `agv-fleet run` (world + one
+process per AGV), or with --in-process the same lockstep run with the world's core and every
+AGV's brain in one process (tools/inprocess.py: the same summary, no Zenoh; for large suites).
 """
 from __future__ import annotations
 
@@ -21,7 +25,7 @@ import json
 import os
 import sys
 import threading
-from concurrent.futures import ThreadPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +34,9 @@ from tqdm import tqdm
 
 PAPER = ["paper-random", "paper-corridor", "paper-crossroad", "corridor-single-lane",
          "crossroad-single-lane"]
+SUITES = ("paper", "tracker", "random", "dropout", "warehouse", "crossings")
+# the built-in scenarios that join the crossings suite's single-lane category
+SINGLE_LANE_BUILTINS = ("corridor-single-lane", "crossroad-single-lane")
 
 
 
@@ -42,6 +49,7 @@ class Job:
     planner: str | None = None
     tracker: str | None = None
     map: str | None = None
+    category: str = ""            # crossings: "open" or "single-lane"
 
 
 _TRACKER_LABEL = {"none": "direct", "mpc": "mpc"}   # how the paper table names a tracker
@@ -53,7 +61,7 @@ def _range(text: str) -> list[int]:
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("suite", choices=("paper", "tracker", "random", "dropout", "warehouse"))
+    parser.add_argument("suite", choices=SUITES)
     parser.add_argument("--out", default="runs/eval", help="output folder (default runs/eval)")
     parser.add_argument("--seeds", default="0-4", help="seed range for paper/tracker (0-4)")
     parser.add_argument("--n", type=int, default=None,
@@ -74,6 +82,14 @@ def add_arguments(parser) -> None:
     parser.add_argument("--trackers", default=None,
                         help="paper: trackers to compare, e.g. none,mpc (default: the "
                              "scenario's, mpc)")
+    from world_sim.crossings import CASES
+
+    parser.add_argument("--cases", default=None, metavar="A,B,...",
+                        help=f"crossings: the cases to run, from {', '.join(CASES)} and the "
+                             f"built-ins {', '.join(SINGLE_LANE_BUILTINS)} (default: all)")
+    parser.add_argument("--in-process", action="store_true",
+                        help="run each lockstep fleet in one process (the world's core and "
+                             "every AGV's brain, no Zenoh): the same summaries, faster")
     from agv_tools.cli import add_set_argument
 
     add_set_argument(parser)
@@ -103,10 +119,12 @@ class Case:
     scenario: str                 # built-in name or path of a TOML file
     label: str
     seed: int
+    category: str = ""            # crossings: "open" or "single-lane"
 
 
 # the planners a suite compares when --planners is not given
-DEFAULT_PLANNERS = {"dropout": ["improved"], "tracker": ["improved"]}
+DEFAULT_PLANNERS = {"dropout": ["improved"], "tracker": ["improved"],
+                    "crossings": ["improved"]}
 
 
 def planners_of(args) -> list[str]:
@@ -130,6 +148,29 @@ def cases_for(args, out: Path) -> list[Case]:
     if args.suite in ("paper", "tracker"):
         return [Case(sc, sc, seed) for sc in PAPER for seed in _range(args.seeds)]
     cases = []
+    if args.suite == "crossings":
+        from world_sim.crossings import CASES, SINGLE_LANE, crossings
+
+        chosen = args.cases.split(",") if getattr(args, "cases", None) else None
+        unknown = [c for c in chosen or () if c not in CASES and c not in SINGLE_LANE_BUILTINS]
+        if unknown:
+            from world_sim.scenario import ScenarioError
+
+            raise ScenarioError(f"--cases: unknown case {unknown[0]!r}; choices: "
+                                f"{', '.join([*CASES, *SINGLE_LANE_BUILTINS])}")
+        n = args.n if args.n is not None else 2
+        folder = out / "scenarios_crossings"
+        folder.mkdir(parents=True, exist_ok=True)
+        gen = [c for c in (chosen or CASES) if c in CASES]
+        for name, category, data in crossings(n, args.seed, gen):
+            path = folder / f"{data['name']}.toml"
+            path.write_text(tomli_w.dumps(data))
+            cases.append(Case(str(path), f"{category}: {name}", data["seed"], category))
+        for name in (c for c in (chosen or SINGLE_LANE_BUILTINS) if c in SINGLE_LANE_BUILTINS):
+            for seed in range(n):
+                cases.append(Case(name, f"{SINGLE_LANE}: {name}", args.seed * 100 + seed,
+                                  SINGLE_LANE))
+        return cases
     if args.suite == "warehouse":
         from world_sim.warehouse import warehouse
 
@@ -183,7 +224,7 @@ def jobs_for(args, out: Path) -> list[Job]:
     else:
         variants = [(None, "{p}")]
     return [Job(c.scenario, c.label, c.seed, name.format(p=p), planner=p, tracker=tr,
-                map=args.map_kind)
+                map=args.map_kind, category=c.category)
             for c in cases_for(args, out) for p in planners for tr, name in variants]
 
 
@@ -197,20 +238,29 @@ def load_scenario_checked(scenario: str, planners) -> None:
         sc.with_overrides(planner=p)
 
 
-def run_job(job: Job, out: Path, index: int) -> dict:
-    from agv_tools.launcher import RunOptions, run_fleet
-
+def run_job(job: Job, out: Path, index: int, in_process: bool = False, stop=None) -> dict:
     from world_sim.scenario import load_scenario
 
     sc = load_scenario(job.scenario).with_overrides(
         seed=job.seed, planner=job.planner, tracker=job.tracker, mapping=job.map)
     run_dir = out / "runs" / f"{index:04d}_{Path(job.scenario).stem}_{job.variant}_{job.seed}"
-    opts = RunOptions(scenario_arg=job.scenario, out=run_dir, ns=f"eval{os.getpid()}x{index}",
-                      seed=job.seed, planner=job.planner, tracker=job.tracker, map=job.map,
-                      progress=False, quiet=True, record=False)
-    code, s = run_fleet(sc, opts, threading.Event())
+    if in_process:
+        from agv_tools.inprocess import InProcessFleet
+
+        run_dir.mkdir(parents=True, exist_ok=True)
+        s = InProcessFleet(sc).run()
+        (run_dir / "summary.json").write_text(json.dumps(s, indent=2) + "\n")
+        code = 0
+    else:
+        from agv_tools.launcher import RunOptions, run_fleet
+
+        opts = RunOptions(scenario_arg=job.scenario, out=run_dir,
+                          ns=f"eval{os.getpid()}x{index}", seed=job.seed, planner=job.planner,
+                          tracker=job.tracker, map=job.map, progress=False, quiet=True,
+                          record=False)
+        code, s = run_fleet(sc, opts, stop or threading.Event())
     row = {"scenario": job.label, "file": Path(job.scenario).stem, "variant": job.variant,
-           "seed": job.seed, "exit": code, "dir": str(run_dir)}
+           "seed": job.seed, "exit": code, "dir": str(run_dir), "category": job.category}
     if s is not None:
         agents = s["agents"].values()
         row.update(
@@ -230,11 +280,17 @@ def _mean(xs):
 
 
 def table(rows: list[dict]) -> list[dict]:
+    """One row per scenario and variant; with categories (crossings), one more per category
+    and variant over all its runs."""
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault((r["scenario"], r["variant"]), []).append(r)
+    cats: dict[tuple, list[dict]] = {}
+    for r in rows:
+        if r.get("category"):
+            cats.setdefault((f"{r['category']} (all)", r["variant"]), []).append(r)
     out = []
-    for (scenario, variant), rs in sorted(groups.items()):
+    for (scenario, variant), rs in [*sorted(groups.items()), *sorted(cats.items())]:
         ok = [r for r in rs if "success" in r]
         seps = [r["min_separation_m"] for r in ok if r["min_separation_m"] is not None]
         spans = [r["makespan_s"] for r in ok if r["makespan_s"] is not None]
@@ -284,16 +340,36 @@ def main(args) -> int:
     except ScenarioError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    n_jobs = args.jobs or max(1, (os.cpu_count() or 2) // 2)
+    in_process = getattr(args, "in_process", False)
+    # a fleet run is mostly its own processes' work: half the cores keeps the box responsive;
+    # an in-process run is one busy process, one per core
+    n_jobs = args.jobs or max(1, (os.cpu_count() or 2) // (1 if in_process else 2))
     rows = []
-    with ThreadPoolExecutor(max_workers=n_jobs) as pool:
-        futures = {pool.submit(run_job, j, out, i): j for i, j in enumerate(jobs)}
+    if in_process:
+        import multiprocessing
+
+        # spawn: a Zenoh session (the runs open none, but their imports may) hangs after fork
+        pool = ProcessPoolExecutor(max_workers=n_jobs,
+                                   mp_context=multiprocessing.get_context("spawn"))
+    else:
+        pool = ThreadPoolExecutor(max_workers=n_jobs)
+    stop = None if in_process else threading.Event()   # Ctrl-C ends the running fleets too
+    try:
+        futures = {pool.submit(run_job, j, out, i, in_process, stop): j
+                   for i, j in enumerate(jobs)}
         with tqdm(total=len(jobs), desc=f"eval {args.suite}", unit="run",
                   file=sys.stderr) as bar:
             for f in as_completed(futures):
                 rows.append(f.result())
                 bar.update(1)
                 bar.set_postfix(ok=sum(bool(r.get("success")) for r in rows))
+    except KeyboardInterrupt:
+        print("\ninterrupted: stopping the runs", file=sys.stderr)
+        if stop is not None:
+            stop.set()
+        pool.shutdown(wait=True, cancel_futures=True)
+        return 130
+    pool.shutdown()
     rows.sort(key=lambda r: (r["scenario"], r["variant"], r["seed"]))
     summary = table(rows)
     keys = sorted({k for r in rows for k in r})
@@ -301,9 +377,11 @@ def main(args) -> int:
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         w.writerows(rows)
-    (out / f"eval_{args.suite}.json").write_text(json.dumps({"suite": args.suite,
-                                                              "table": summary, "runs": rows},
-                                                             indent=2) + "\n")
+    from agv_tools.provenance import provenance
+
+    (out / f"eval_{args.suite}.json").write_text(json.dumps(
+        {"suite": args.suite, "provenance": provenance(), "in_process": in_process,
+         "table": summary, "runs": rows}, indent=2) + "\n")
     print_table(summary)
     print(f"files: {out / f'eval_{args.suite}.csv'}, {out / f'eval_{args.suite}.json'}")
     return 0 if all(r["exit"] == 0 for r in rows) else 1

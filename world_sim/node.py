@@ -84,7 +84,10 @@ class WorldNode:
             return
         with self.inbox.cond:
             prev = self.inbox.cmds.get(agent)
-            if prev is None or msg["tick"] >= prev[0]:
+            # lockstep: the first answer for a tick stands (a later one for the same tick is a
+            # resend or a brake that must not change what the tick's physics uses)
+            if prev is None or msg["tick"] > prev[0] or (
+                    msg["tick"] == prev[0] and self.opts.mode != "lockstep"):
                 self.inbox.cmds[agent] = (msg["tick"], msg["v"], msg["w"])
             self.inbox.cond.notify_all()
 

@@ -54,6 +54,11 @@ class Critic:
         """When no sample is legal, which way to turn while braking (larger is better)."""
         return None
 
+    def escape(self, ctx: PlanContext, cand: Candidates) -> np.ndarray | None:
+        """Where the AGV must first get out of (deep in an obstacle's margin, say): a
+        per-sample preference the core picks by instead of the scores; None otherwise."""
+        return None
+
 
 def field_lookup(field, x, y):
     """Bilinear DistanceField.distance_at for arrays of any shape; outside the grid -> 0.
@@ -150,8 +155,10 @@ class ObstacleCritic(Critic):
 
     def __init__(self, scale: float, robot: RobotParams, cap: float, margin: float,
                  recovery_steps: int, mode: str = "arc", arc_step: float = 0.1,
-                 extra_discs=None, brake_share: float = 1.0, reaction_s: float = 0.0):
+                 extra_discs=None, brake_share: float = 1.0, reaction_s: float = 0.0,
+                 margin_min: float | None = None):
         super().__init__(scale)
+        self.margin_min = margin if margin_min is None else min(margin_min, margin)
         self.brake_share = brake_share
         self.reaction_s = reaction_s
         # extra_discs(ctx) -> (N, 3) [x, y, radius]: more obstacles on the arcs (the improved
@@ -165,8 +172,17 @@ class ObstacleCritic(Critic):
         n = max(1, int(np.ceil(cap / arc_step)))
         self.arc_s = np.linspace(cap / n, cap, n)          # path lengths along the arc
 
+    def margins(self, v: np.ndarray) -> np.ndarray:
+        """The safety margin each sample keeps [m]: `margin` at full speed, down to
+        `margin_min` at rest. A margin is for what the AGV cannot hold exactly while it drives
+        (tracking, odometry); crawling it holds its line, and a one-lane aisle with 10 cm to
+        spare a side has no room for 5 cm of margin and 3.5 cm of map doubt together."""
+        share = np.clip(np.abs(v) / self.robot.v_max, 0.0, 1.0)
+        return self.margin_min + (self.margin - self.margin_min) * share
+
     def prepare(self, ctx, cand):
-        inflate = self.robot.radius + self.margin
+        margin = self.margins(cand.v)                                   # (S,)
+        inflate = self.robot.radius + margin
         # The field measures to the nearest occupied cell *centre*; the obstacle may fill that
         # cell's square, so its surface can be up to half a cell diagonal nearer (res/sqrt 2,
         # 3.5 cm at 5 cm cells). At a box corner the raw field overestimated the clearance by
@@ -179,15 +195,13 @@ class ObstacleCritic(Critic):
         # (a tangential pass along a pillar first gets a little closer), but never below half
         # the margin: the slack is granted anew every cycle, so without the floor the AGV
         # sinks in step by step. Deeper than the floor (pushed in): only not deeper than now.
-        floor = -0.5 * self.margin
-        self.here = here
+        floor = -0.5 * margin
+        self.here = here                                                # (S,) each its margin
         self.deep = here < floor
-        if not self.deep:
-            self.limit = min(0.0, max(here - 0.01, floor))
-        else:
-            self.limit = here - 0.002
+        self.limit = np.where(self.deep, here - 0.002,
+                              np.minimum(0.0, np.maximum(here - 0.01, floor)))
         self.per_step = (field_lookup(ctx.field, cand.traj[:, :, 0], cand.traj[:, :, 1])
-                         - map_inflate)
+                         - map_inflate[:, None])
         self.clear = self.per_step.min(axis=1)
         if self.mode == "clearance":
             self.dist = np.clip(self.clear, 0.0, self.cap)
@@ -201,20 +215,20 @@ class ObstacleCritic(Critic):
         ey = end[:, 1:2] + sign * ext * np.sin(end[:, 2:3])
         s_traj = np.abs(cand.v)[:, None] * cand.dt * np.arange(1, cand.traj.shape[1] + 1)
         s_all = np.concatenate([s_traj, run[:, None] + ext], axis=1)
-        c = np.concatenate([self.per_step, field_lookup(ctx.field, ex, ey) - map_inflate],
-                           axis=1)
+        c = np.concatenate([self.per_step,
+                            field_lookup(ctx.field, ex, ey) - map_inflate[:, None]], axis=1)
         limit = self.limit
         discs = None if self.extra_discs is None else self.extra_discs(ctx)
         if discs is not None and len(discs):
-            now = float(np.min(np.hypot(discs[:, 0] - x0, discs[:, 1] - y0)
-                               - (discs[:, 2] + inflate)))
-            limit = min(limit, max(now - 0.002, -self.margin))
-        hit = c < limit
+            now = np.min(np.hypot(discs[:, 0] - x0, discs[:, 1] - y0)[None, :]
+                         - (discs[None, :, 2] + inflate[:, None]), axis=1)
+            limit = np.minimum(limit, np.maximum(now - 0.002, -margin))
+        hit = c < limit[:, None]
         if discs is not None and len(discs):
             px = np.concatenate([cand.traj[:, :, 0], ex], axis=1)
             py = np.concatenate([cand.traj[:, :, 1], ey], axis=1)
             for dx, dy, dr in discs:
-                reach = dr + inflate + limit
+                reach = (dr + inflate + limit)[:, None]
                 hit |= (px - dx) ** 2 + (py - dy) ** 2 < reach * reach
         hit &= s_all <= self.cap
         first = np.where(hit.any(axis=1), hit.argmax(axis=1), -1)
@@ -227,6 +241,15 @@ class ObstacleCritic(Critic):
     def brake_preference(self, ctx, cand):
         return self.dist
 
+    def escape(self, ctx, cand):
+        """Pushed in below the margin's floor: the samples that gain the most clearance
+        within a second. Scored as usual, heading kept an AGV facing the pillar it was
+        pressed against, and it took 13 s to crawl out (paper-random, camera map)."""
+        if not np.any(self.deep[np.abs(cand.v) < 1e-9]) and not self.deep.all():
+            return None
+        k = max(1, min(self.per_step.shape[1], int(round(1.0 / cand.dt))))
+        return self.per_step[:, k - 1] - self.here
+
     def illegal(self, ctx, cand):
         if cand.relaxed:
             hit = self.per_step[:, :self.recovery_steps].min(axis=1) < self.limit
@@ -237,13 +260,13 @@ class ObstacleCritic(Critic):
         # differently: the bound keeps a reaction time and a share of the braking in hand.
         out = {"admissible": ~admissible(cand.v, cand.w, self.dist, self.robot,
                                          self.brake_share, self.reaction_s)}
-        if self.deep:
+        if self.deep.any():
             # pushed in below the floor: nothing that comes closer in the period it acts for,
             # nor more than 2 mm within a second. Eq 11 alone let a crawling AGV (1 cm/s, its
             # braking distance nil) follow the 2 mm slack a cycle into a rack.
             k = max(1, min(self.per_step.shape[1], int(round(1.0 / cand.dt))))
-            out["sinking"] = (self.per_step[:, 0] < self.here - 1e-4) | (
-                self.per_step[:, :k].min(axis=1) < self.limit)
+            out["sinking"] = self.deep & ((self.per_step[:, 0] < self.here - 1e-4) | (
+                self.per_step[:, :k].min(axis=1) < self.limit))
         return out
 
 

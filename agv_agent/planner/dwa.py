@@ -74,7 +74,19 @@ class DwaCore:
         n_ok = int(np.count_nonzero(ok))
         found = n_ok > 0
         if found:
-            i = int(np.argmax(np.where(ok, total, -np.inf)))
+            rank = total
+            escape = self.escape(ctx, cand)
+            if escape is not None:
+                rank = escape
+            elif float(np.abs(v[ok]).max()) < 0.02:
+                # nothing admissible but turning on the spot (hemmed in, or pushed into the
+                # margin): face the freest way, whatever heading thinks of it, so that the
+                # next cycles can drive out. Turning to face the path held an AGV against
+                # the corner it had cut (one-lane aisle exit)
+                pref = self.brake_preference(ctx, cand)
+                if pref is not None:
+                    rank = pref
+            i = int(np.argmax(np.where(ok, rank, -np.inf)))
             cmd_v, cmd_w, path = float(v[i]), float(w[i]), traj[i]
         else:
             cmd_v, cmd_w = self.brake(ctx, vd, ctx.goal if aim is None else aim, v, w, cand)
@@ -85,18 +97,31 @@ class DwaCore:
                       samples=np.stack([v, w], axis=1) if raw is not None else None)
         return plan, found
 
+    def escape(self, ctx, cand) -> np.ndarray | None:
+        """The first critic's escape preference, if any critic has one now."""
+        for c in self.critics:
+            e = c.escape(ctx, cand)
+            if e is not None:
+                return e
+        return None
+
+    def brake_preference(self, ctx, cand) -> np.ndarray | None:
+        """The critics' say on where to turn when little or nothing may drive (larger is
+        better), summed; None when no critic has one."""
+        pref = None
+        for c in self.critics:
+            p = c.brake_preference(ctx, cand)
+            if p is not None:
+                pref = p if pref is None else pref + p
+        return pref
+
     def brake(self, ctx, vd, aim, v=None, w=None, cand=None):
         """No admissible sample: decelerate as hard as eq 10 allows, turning to where the way
         is freest (the critics' `brake_preference`); once (nearly) stopped, turn in place
         towards the goal (a pure rotation never moves the footprint)."""
         v_lo, _, w_lo, w_hi = vd
         if v_lo > 0.05:
-            pref = None
-            if cand is not None:
-                for c in self.critics:
-                    p = c.brake_preference(ctx, cand)
-                    if p is not None:
-                        pref = p if pref is None else pref + p
+            pref = None if cand is None else self.brake_preference(ctx, cand)
             if pref is not None:
                 floor = np.flatnonzero(np.isclose(v, v.min()))
                 return float(v[floor[0]]), float(w[floor[np.argmax(pref[floor])]])
@@ -148,16 +173,20 @@ class DwaPlanner:
         return cap
 
     def path_error(self, ctx, aim, guide) -> float | None:
-        """Heading error [rad] to the path direction here (or to the aim point)."""
+        """Heading error [rad] to the carrot seen from here (the path's direction between
+        cell centres where there is none; the goal's bearing without a path). The carrot is
+        the exact one of this pose: beside a door post the interpolated direction mixed the
+        way along the wall with the way through the door and pointed at the post."""
         x, y, th = (float(a) for a in ctx.pose)
+        if aim is not None and math.hypot(aim[0] - x, aim[1] - y) > self.p.turn_aim_min:
+            return wrap_angle(math.atan2(aim[1] - y, aim[0] - x) - th)
         along = math.nan
         if guide is not None:
             along = float(guide.path_heading(np.array([x]), np.array([y]))[0])
         if math.isnan(along):
-            target = ctx.goal if aim is None else aim
-            if math.hypot(target[0] - x, target[1] - y) < 1e-6:
+            if math.hypot(ctx.goal[0] - x, ctx.goal[1] - y) < 1e-6:
                 return None
-            along = math.atan2(target[1] - y, target[0] - x)
+            along = math.atan2(ctx.goal[1] - y, ctx.goal[0] - x)
         return wrap_angle(along - th)
 
     def way_free(self, ctx, heading: float, length: float = 0.6) -> bool:
@@ -167,9 +196,11 @@ class DwaPlanner:
         s = np.linspace(0.1, length, 6)
         x = ctx.pose[0] + s * math.cos(heading)
         y = ctx.pose[1] + s * math.sin(heading)
-        need = self.robot.radius + self.p.safety_margin
-        if np.any(field_lookup(ctx.field, x, y) < need):
+        # the bare radius for the map: the path's direction there came with a sight line, and
+        # a door post already inside the margin must not forbid facing the door
+        if np.any(field_lookup(ctx.field, x, y) < self.robot.radius):
             return False
+        need = self.robot.radius + self.p.safety_margin
         for nb in ctx.neighbours:
             if np.any(np.hypot(x - nb.pose[0], y - nb.pose[1]) < need + nb.radius):
                 return False
@@ -287,7 +318,7 @@ class ImprovedPlanner(DwaPlanner):
         heard = heard_recently(ctx.neighbours, self.p.stale_forget_s)
         if len(heard) != len(ctx.neighbours):
             ctx = dataclasses.replace(ctx, neighbours=heard)
-        decision = self.rules.decide(ctx)
+        decision = self.rules.decide(ctx, self.nav)
         if decision.rank is not None:       # making room: it acts with the other's precedence
             ctx = dataclasses.replace(ctx, rank=decision.rank)
         if decision.hold:

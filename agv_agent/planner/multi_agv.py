@@ -231,9 +231,14 @@ class ReachRegionCritic(Critic):
             depth[rows] = (need - region.distance(px[rows], py[rows], tau + age)).max(axis=1)
             worst_case_best = float(depth.min())
             if worst_case_best > 0.0:
-                # nobody stays clear (we are already too close): keep the least-bad samples,
-                # those that maximise the worst-case separation, rather than none
-                bad |= depth > worst_case_best + self.least_bad_tol
+                # nobody stays clear (we are already too close): brake as hard as eq 10
+                # allows, and of the braking samples keep the least bad, those that
+                # maximise the worst-case separation, rather than none. Braking is what the
+                # other AGV counts on when it goes first (ReachRegion.braking); a cornered
+                # AGV that sped up along its least-bad way ran into one (cross-4, seed 1)
+                braking = cand.v <= float(cand.v.min()) + 1e-9
+                floor_best = float(depth[braking].min())
+                bad |= ~braking | (depth > floor_best + self.least_bad_tol)
                 # ... and closer than the bare margin, never towards where it is now: the
                 # tolerance above is granted anew each cycle relative to the best sample, so
                 # a blocked AGV crept sideways into a stopped one by ~3 mm/s until they

@@ -30,13 +30,24 @@ from agv_agent.mapping.grid import DistanceField
 from agv_agent.planner.critics import field_lookup
 
 COARSE_REFRESHS = 5     # the coarse grid is rebuilt every this many window refreshes
+FALLBACK_CELLS = 5      # with no path point in sight, aim this many cells down the path
 _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 
 
-def _wall_penalty(clear: np.ndarray, need: float) -> np.ndarray:
+BAND_COST = 2.0         # extra cost factor of a cell within `clearance` of the bare radius
+
+
+def _wall_penalty(clear: np.ndarray, need: float, band: float = 0.0) -> np.ndarray:
     """Edge weight factor: length, plus a mild push away from walls so the path keeps to the
-    middle (up to 1.8x within 0.4 m of the needed clearance)."""
-    return 1.0 + 2.0 * np.clip(0.4 - (clear - need), 0.0, 0.4)
+    middle (up to 1.8x within 0.4 m of need + band), plus BAND_COST inside the band.
+
+    The band is soft: a path grazing obstacles at the bare radius led the DWA (which keeps
+    its safety margin) into corners it could not follow, so the path keeps out of the band
+    where that costs little; but a lane narrower than the band is still a way, not a wall
+    (with a hard band an AGV in a 1 m lane, r = 0.4, was sent round through space its camera
+    had not seen, and flipped back when it did)."""
+    return 1.0 + 2.0 * np.clip(0.4 - (clear - need - band), 0.0, 0.4) \
+        + BAND_COST * (clear - need < band)
 
 
 def _grid_graph(free: np.ndarray, penalty: np.ndarray, res: float,
@@ -174,7 +185,7 @@ class NavigationFunction:
         self.full_shape = (ny, nx)
         self.origin = (field.origin[0] + self.box[2] * self.res,
                        field.origin[1] + self.box[0] * self.res)
-        self.cost = self.grid(self.radius + self.clearance)
+        self.cost = self.grid(self.radius)
 
     def _near_window_edge(self) -> bool:
         """The AGV is within the carrot's lookahead (+0.5 m) of a window edge that is not the
@@ -246,7 +257,7 @@ class NavigationFunction:
         visible = ok & np.all(self.gap(self.field, sx, sy) > thr[..., None], axis=2)
         visible[:, 0] = False
         far = np.where(visible.any(axis=1), (n - np.argmax(visible[:, ::-1], axis=1)),
-                       np.minimum(1, n))
+                       np.minimum(FALLBACK_CELLS, n))
         idx = np.arange(len(cells))
         out = np.stack([px[idx, far], py[idx, far]], axis=1)
         dead = ~np.isfinite(cost.ravel()[cells]) | (np.hypot(out[:, 0] - x0[:, 0],
@@ -278,8 +289,7 @@ class NavigationFunction:
     def path_heading(self, x, y) -> np.ndarray:
         """The direction [rad] from world points to where the path leads them (the carrot seen
         from there), interpolated between cell centres; NaN where none is known (at the goal,
-        off the grid, cut off). Cells within nav_clearance of an obstacle, where the clearance
-        grid has no path, take the bare-radius grid's."""
+        off the grid, cut off)."""
         x, y = np.asarray(x, float), np.asarray(y, float)
         shape = np.broadcast(x, y).shape
         if self.cost is None or self.guide_need is None:
@@ -296,12 +306,7 @@ class NavigationFunction:
             rr = np.clip(r0 + dr, 0, ny - 1)
             cc = np.clip(c0 + dc, 0, nx - 1)
             cells = rr * nx + cc
-            vec = self._aim_vectors(cells, self.guide_need)
-            if self.guide_need > self.radius:
-                weak = ~vec.any(axis=1)
-                if weak.any():
-                    vec[weak] = self._aim_vectors(cells[weak], self.radius)
-            total += wgt[:, None] * vec
+            total += wgt[:, None] * self._aim_vectors(cells, self.guide_need)
         inside = (u >= -0.5) & (u <= nx - 0.5) & (v >= -0.5) & (v <= ny - 0.5)
         # where the corners disagree (a ridge of the cost-to-go, the goal): no direction
         sure = inside & (np.hypot(total[:, 0], total[:, 1]) > 0.5)
@@ -319,7 +324,7 @@ class NavigationFunction:
         # the goal's cell on the whole floor's grid (clamped into it)
         gr = min(max(int(math.floor((goal[1] - field.origin[1]) / self.res)), 0), ny_all - 1)
         gc = min(max(int(math.floor((goal[0] - field.origin[0]) / self.res)), 0), nx_all - 1)
-        penalty = _wall_penalty(clear, need)
+        penalty = _wall_penalty(clear, need, self.clearance)
         ny, nx = free.shape
         if r0 <= gr < r1 and c0 <= gc < c1:
             free[gr - r0, gc - c0] = True
@@ -457,21 +462,39 @@ class NavigationFunction:
             r, c = r0 + int(k[0]), c0 + int(k[1])
         return r, c
 
+    def path(self, pose, length: float) -> np.ndarray | None:
+        """The way from `pose` down the cost-to-go for `length` metres, as (K, 2) cell centres
+        starting at the pose itself; None when the goal is unreachable from there."""
+        if self.cost is None:
+            return None
+        need = self.radius
+        rc = self.start_cell(self.cost, pose)
+        if rc is None:
+            return None
+        nx = self.grid(need).shape[1]
+        nxt = self.descent(need)
+        cells = [rc[0] * nx + rc[1]]
+        for _ in range(int(length / self.res) + 1):
+            i = int(nxt[cells[-1]])
+            if i < 0:
+                break
+            cells.append(i)
+        rows, cols = np.divmod(np.array(cells), nx)
+        pts = np.stack([self.origin[0] + (cols + 0.5) * self.res,
+                        self.origin[1] + (rows + 0.5) * self.res], axis=1)
+        return np.vstack([np.asarray(pose[:2], dtype=float)[None, :], pts])
+
     def carrot(self, pose) -> np.ndarray | None:
         """The aim point for `pose`, or None when the goal is unreachable on this map.
 
-        The path keeps `clearance` beyond the radius where it can (the local planner keeps its
-        safety margin, so a path grazing obstacles at the bare radius leads it into a corner it
-        cannot follow); where that seals the AGV or the goal off, the bare radius is used."""
+        The path keeps `clearance` beyond the radius where that costs little (_wall_penalty):
+        the local planner keeps its safety margin, and a path grazing obstacles at the bare
+        radius leads it into corners it cannot follow."""
         if self.cost is None:
             return None
-        need = self.radius + self.clearance
+        need = self.radius
         cost = self.cost
         rc = self.start_cell(cost, pose)
-        if rc is None and self.clearance > 0.0:
-            need = self.radius
-            cost = self.grid(need)
-            rc = self.start_cell(cost, pose)
         if rc is None and self.windowed:
             # cut off from the window's border seeds (the coarse grid was too hopeful, or the
             # way out leaves the window): search the whole floor, as on a small floor
@@ -518,4 +541,6 @@ class NavigationFunction:
         visible = np.all(self.gap(self.field, sx, sy) > thr[:, None], axis=1)
         if visible.any():
             return pts[cand[np.flatnonzero(visible)[-1]]]
-        return pts[min(1, len(pts) - 1)]
+        # nothing in sight (a lane narrower than the sight line's clearance, map noise): the
+        # path half a metre on, not its next cell, whose direction is one of eight
+        return pts[min(FALLBACK_CELLS, len(pts) - 1)]

@@ -32,7 +32,8 @@ class PlannerParams:
     turn_in_place_deg: float = 35.0  # facing further off the path: turn on the spot first...
     turn_until_deg: float = 10.0     #   ...until this close to its heading (180: never)...
     turn_in_place_speed: float = 0.25  # ...when slower than this (faster, the DWA curves) [m/s]
-    turn_at_rest_deg: float = 15.0   # ...and from rest already beyond this
+    turn_at_rest_deg: float = 15.0   # ...and from rest already beyond this; it turns towards
+    turn_aim_min: float = 0.4        #   the carrot if this far, else along the path [m]
     nav_resolution: float = 0.1      # cost-to-go grid cell [m]
     nav_refresh_s: float = 2.0       # rebuild the cost-to-go at most this often for a new map [s]
     nav_lookahead: float = 3.0       # carrot distance along the path [m]
@@ -42,7 +43,8 @@ class PlannerParams:
     nav_coarse_resolution: float = 0.4   # that coarse grid's cell [m]
 
     # --- obstacles ----------------------------------------------------------------------------
-    safety_margin: float = 0.05      # extra clearance kept from map obstacles [m]
+    safety_margin: float = 0.05      # extra clearance kept from map obstacles at full speed...
+    safety_margin_min: float = 0.015 #   ...shrinking with the speed to this at rest [m]
     brake_share: float = 0.75        # eq 11 counts on this share of the braking deceleration...
     brake_reaction_s: float = 0.2    # ...after driving on for this long [s]
 
@@ -73,7 +75,8 @@ class PlannerParams:
     head_on_range: float = 5.0       # look for single-lane head-on conflicts up to here [m]
     head_on_angle_deg: float = 60.0  # headings within this of opposite count as head-on
     pass_margin: float = 0.1         # two AGVs pass side by side if half-width >= r1+r2+this [m]
-    retreat_search: float = 4.0      # how far behind itself a retreating AGV looks for room [m]
+    retreat_search: float = 8.0      # how far round itself an AGV looks for room to give [m]
+    way_length: float = 6.0          # how much of a higher AGV's way it keeps out of [m]
     make_way_range: float = 1.6      # a higher AGV this close (centre) with us in its way... [m]
     make_way_gap: float = 0.25       # ...its lane is r1 + r2 + this wide on each side [m]
     make_way_speed: float = 0.25     # ...and it is this slow (blocked): step out of its lane [m/s]

@@ -25,7 +25,9 @@ import numpy as np
 from agv_agent.mapping.grid import DistanceField
 from agv_agent.planner import types as T
 from agv_agent.planner.critics import field_lookup
+from agv_agent.planner.navigation import NavigationFunction
 from agv_agent.planner.params import PlannerParams
+from agv_agent.planner.room import polyline_distance, room_target
 from agv_agent.robot import RobotParams, wrap_angle
 
 PASSIVE = (T.ARRIVED, T.STOPPED)   # neighbours in these modes are not going anywhere
@@ -104,6 +106,8 @@ class PriorityRules:
         self.make_way: MakeWay | None = None
         self.cooldown: dict[str, float] = {}        # other id -> ignore its conflicts until t
         self.yield_since: dict[str, float] = {}     # other id -> start of the current wait
+        self.ways: dict[str, NavigationFunction] = {}   # other id -> its cost-to-go (way_of)
+        self.guide = None                  # our own navigation function, this cycle's
 
     # ------------------------------------------------------------------ helpers
     def higher(self, ctx: T.PlanContext):
@@ -140,6 +144,21 @@ class PriorityRules:
         normal = (-math.sin(heading), math.cos(heading))
         hw = half_width(ctx.field, np.asarray(point, dtype=float)[None, :2], normal)[0]
         return bool(hw < self.robot.radius + nb.radius + self.p.pass_margin)
+
+    def room_to_pass(self, ctx, nb) -> bool:
+        """Could nb squeeze past us where we stand, on one side or the other (the free
+        span beside our body, across its lane, fits its body with a gap)? In the open it
+        can, and goes round us; in a door or an aisle it cannot, and we must move."""
+        th = self.lane_heading(nb)
+        n = np.array([-math.sin(th), math.cos(th)])
+        p = np.asarray(ctx.pose[:2], dtype=float)
+        need = 2.0 * nb.radius + 2.0 * self.p.agv_margin + self.p.pass_margin
+        s = np.arange(self.robot.radius, self.robot.radius + need + 0.11, 0.05)
+        for side in (1.0, -1.0):
+            pts = p[None, :] + side * s[:, None] * n[None, :]
+            if np.all(field_lookup(ctx.field, pts[:, 0], pts[:, 1]) > 0.0):
+                return True
+        return False
 
     def is_head_on(self, ctx, nb) -> bool:
         d = math.hypot(nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1])
@@ -189,14 +208,49 @@ class PriorityRules:
                 best, best_score = c, score
         return best, away
 
+    def way_of(self, ctx, nb) -> np.ndarray:
+        """Where nb drives next, on our map: its cost-to-go path towards its goal from where
+        it stands, way_length metres (straight along its heading if we see no way)."""
+        nav = self.ways.get(nb.id)
+        if nav is None or nav.radius != nb.radius:
+            nav = self.ways[nb.id] = NavigationFunction.from_params(self.p, nb.radius)
+        nav.update(ctx.field, nb.goal, ctx.t, None, nb.pose)
+        pts = nav.path(nb.pose, self.p.way_length)
+        if pts is None or len(pts) < 2:
+            th = nb.pose[2]
+            pts = np.array([nb.pose[:2], (nb.pose[0] + self.p.way_length * math.cos(th),
+                                          nb.pose[1] + self.p.way_length * math.sin(th))])
+        return pts
+
+    def in_way(self, ctx, nb, way) -> bool:
+        """We stand in the stretch of nb's way just ahead of it (within make_way_range)."""
+        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(way, axis=0).T))])
+        ahead = way[(along >= nb.radius) & (along <= self.p.make_way_range)]
+        if len(ahead) == 0:
+            return False
+        d = polyline_distance(np.array(ctx.pose[0]), np.array(ctx.pose[1]), ahead)
+        return bool(d < self.lane_half(nb))
+
+    def room(self, ctx, nb, way):
+        """The nearest place out of nb's way for us (room.room_target), or None."""
+        others = [(o.pose[0], o.pose[1], o.radius) for o in ctx.neighbours if o.id != nb.id]
+        return room_target(ctx.field, ctx.pose[:2], self.robot.radius, nb.pose[:2], nb.radius,
+                           way, others, margin=self.p.safety_margin + 0.05,
+                           gap=self.p.make_way_gap, reach=self.p.retreat_search)
+
     # ------------------------------------------------------------------ the rules
-    def decide(self, ctx: T.PlanContext) -> Decision:
+    def decide(self, ctx: T.PlanContext, guide=None) -> Decision:
+        """This cycle's decision. `guide`: our own navigation function (its path tells where
+        we head better than our heading does, e.g. while we still face off it)."""
+        self.guide = guide
         dec = self.continue_retreat(ctx)
         if dec is not None:
             return dec
         for nb in self.higher(ctx):
             if self.is_head_on(ctx, nb):
-                target, away = self.retreat_target(ctx, nb)
+                target = self.room(ctx, nb, self.way_of(ctx, nb))
+                away = np.subtract(ctx.pose[:2], nb.pose[:2])
+                away = away / max(float(np.hypot(*away)), 1e-6)
                 self.retreat = Retreat(nb.id, target, away, ctx.t, rank=nb.precedence)
                 dec = self.continue_retreat(ctx)
                 if dec is not None:
@@ -205,8 +259,15 @@ class PriorityRules:
         if dec is not None:
             return dec
         for nb in self.higher(ctx):
-            if nb.v < self.p.make_way_speed and self.in_lane(ctx, nb):
-                target = self.aside_target(ctx, nb)
+            if nb.v >= self.p.make_way_speed or math.hypot(
+                    nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1]) > \
+                    self.p.make_way_range + self.robot.radius + nb.radius:
+                continue
+            way = self.way_of(ctx, nb)
+            on_goal = math.hypot(nb.goal[0] - ctx.pose[0], nb.goal[1] - ctx.pose[1]) < \
+                self.robot.radius + nb.radius + self.p.make_way_gap
+            if self.in_way(ctx, nb, way) and (on_goal or not self.room_to_pass(ctx, nb)):
+                target = self.room(ctx, nb, way)
                 if target is not None:
                     self.make_way = MakeWay(nb.id, target, ctx.t, rank=nb.precedence)
                     dec = self.continue_make_way(ctx)
@@ -315,7 +376,10 @@ class PriorityRules:
         if not done:
             rel = np.array([nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1]])
             passed = float(rel @ r.away) > 0.0 or float(np.hypot(*rel)) > self.p.head_on_range
-            done = passed or not self.narrow_between(ctx, nb)
+            # waiting where we stand, the conflict may also dissolve (it turned off); from
+            # the room we drove to the section looks wide, but its way still runs back past
+            # us: going back before it has passed drove the two into the same lane again
+            done = passed or (r.target is None and not self.narrow_between(ctx, nb))
         if done:
             self.retreat = None
             return None
@@ -336,10 +400,22 @@ class PriorityRules:
         return Decision(mode=T.RETREATING, v_cap=self.robot.v_max * max(math.cos(err), 0.0),
                         goal=move.target, rank=move.rank)
 
+    def own_direction(self, ctx) -> float:
+        """Where we head: along our path (a metre down it) when there is one, else our
+        heading. Waiting at a junction while facing another arm, the heading ray crossed a
+        higher AGV's way where we were never going to be, and we waited it out."""
+        guide = getattr(self, "guide", None)
+        way = None if guide is None else guide.path(ctx.pose, 1.0)
+        if way is not None and len(way) > 1:
+            d = way[-1] - np.asarray(ctx.pose[:2], dtype=float)
+            if float(np.hypot(*d)) > 0.3:
+                return math.atan2(d[1], d[0])
+        return float(ctx.pose[2])
+
     def crossing(self, ctx) -> Decision:
         """Rule (a): slow down to stop before the crossing point of a higher AGV's way."""
         p = np.asarray(ctx.pose[:2], dtype=float)
-        th = float(ctx.pose[2])
+        th = self.own_direction(ctx)
         u = np.array([math.cos(th), math.sin(th)])
         sin_min = math.sin(math.radians(self.p.crossing_min_angle_deg))
         cap = math.inf

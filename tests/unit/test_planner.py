@@ -271,32 +271,52 @@ def test_head_on_in_single_lane_lower_retreats_higher_continues():
         != T.RETREATING
 
 
+def lane_with_a_bay():
+    """A 1 m lane along x (one AGV wide for r = 0.2: another cannot squeeze past it) with a
+    1 m bay off its north side at x 1.2-2.2."""
+    return field_of([Box((-0.9, 0.6), (4.2, 0.2)), Box((4.1, 0.6), (3.8, 0.2)),
+                     Box((1.7, 1.6), (1.4, 0.2)), Box((1.1, 1.1), (0.2, 1.2)),
+                     Box((2.3, 1.1), (0.2, 1.2)), Box((1.5, -0.6), (9.0, 0.2))])
+
+
 def test_lower_agv_steps_out_of_a_blocked_higher_agvs_lane_and_waits_until_it_passed():
-    # the higher AGV stands still facing east; the lower one sits 0.6 m ahead in its lane
+    # in a lane it cannot pass in, the higher AGV stands still facing east; the lower one
+    # sits 0.6 m ahead in its way: it drives into the bay and waits there
+    lane = lane_with_a_bay()
     rules = PriorityRules(PlannerParams(), ROBOT)
     high = neighbour((0.0, 0.0, 0.0), v=0.0, prio=2, nid="high", goal=(5.0, 0.0))
-    ctx = ctx_at((0.6, 0.05, math.pi), goal=(-5.0, 0.0), agent_id="low", priority=1,
-                 neighbours=[high])
+    ctx = ctx_at((0.6, 0.05, math.pi), goal=(-3.0, 0.0), agent_id="low", priority=1,
+                 neighbours=[high], field=lane)
     dec = rules.decide(ctx)
     assert dec.mode == T.RETREATING and dec.goal is not None
-    half = 2 * ROBOT.radius + PlannerParams().make_way_gap
-    assert dec.goal[1] > half                           # aside, on the side it already is on
+    assert 1.2 < dec.goal[0] < 2.2 and dec.goal[1] > 0.5   # in the bay, out of the way
+    assert dec.rank == (2, "high")                       # acting with the higher's precedence
     # at the spot it waits, also once it is out of the lane, until the higher one is past it
-    ctx.pose = np.array([dec.goal[0], dec.goal[1], math.pi / 2])
+    ctx.pose = np.array([dec.goal[0], dec.goal[1], -math.pi / 2])
     assert rules.decide(ctx).mode == T.YIELDING
     ctx.neighbours = [neighbour((dec.goal[0] + 0.8, 0.0, 0.0), v=0.5, prio=2, nid="high",
                                 goal=(5.0, 0.0))]
     ctx.t = 3.0
     assert rules.decide(ctx).mode == T.DRIVING
-    # the higher AGV never makes way for the lower one; a moving higher AGV is no trigger
+    # the higher AGV never makes way for the lower one
     top = PriorityRules(PlannerParams(), ROBOT)
     assert top.decide(ctx_at((0.0, 0.0, 0.0), goal=(5, 0), agent_id="high", priority=2,
-                             neighbours=[neighbour((0.6, 0.05, math.pi), prio=1, nid="low")])
-                      ).mode == T.DRIVING
+                             neighbours=[neighbour((0.6, 0.05, math.pi), prio=1, nid="low")],
+                             field=lane)).mode == T.DRIVING
+    # a higher AGV driving along (not blocked) is no reason to make way: behind it, say
     fresh = PriorityRules(PlannerParams(), ROBOT)
     moving = neighbour((0.0, 0.0, 0.0), v=0.6, prio=2, nid="high", goal=(5.0, 0.0))
-    assert fresh.decide(ctx_at((1.5, 0.05, math.pi), goal=(-5.0, 0.0), agent_id="low",
-                               priority=1, neighbours=[moving])).mode != T.RETREATING
+    assert fresh.decide(ctx_at((-1.0, 0.05, 0.0), goal=(4.0, 0.0), agent_id="low",
+                               priority=1, neighbours=[moving], field=lane)).mode \
+        != T.RETREATING
+
+
+def test_in_the_open_a_blocked_higher_agv_goes_round_and_nobody_steps_aside():
+    rules = PriorityRules(PlannerParams(), ROBOT)
+    high = neighbour((0.0, 0.0, 0.0), v=0.0, prio=2, nid="high", goal=(5.0, 0.0))
+    ctx = ctx_at((0.6, 0.05, math.pi), goal=(-5.0, 0.0), agent_id="low", priority=1,
+                 neighbours=[high])
+    assert rules.decide(ctx).mode == T.DRIVING
 
 
 def test_lower_agv_keeps_the_yield_margin_from_a_higher_one():
@@ -588,10 +608,11 @@ def test_the_lane_of_a_higher_agv_near_its_goal_runs_to_that_goal():
     dec = rules.decide(ctx_at(low_pose, goal=(-5.0, 5.0), agent_id="low", priority=1,
                               neighbours=[high]))
     assert dec.mode == T.RETREATING and dec.goal is not None
-    # the spot it drives to is clear of the segment from the higher AGV to its goal
+    # the spot it drives to is clear of the higher AGV's way to its goal (its path on the
+    # 0.1 m navigation grid, within a cell of the straight segment here)
     from agv_agent.planner.priority import point_segment_distance
     clear = point_segment_distance(np.asarray(dec.goal), (0.0, 0.0), goal)
-    assert clear >= 2 * ROBOT.radius + PlannerParams().make_way_gap
+    assert clear >= 2 * ROBOT.radius + PlannerParams().make_way_gap - 0.1
     # beyond the goal (the lower AGV parked at its own, next in the column) nothing to do
     past = ctx_at((0.5, 1.6, 0.0), goal=(0.5, 1.6), agent_id="low", priority=1,
                   neighbours=[high])
