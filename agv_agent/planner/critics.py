@@ -203,6 +203,8 @@ class ObstacleCritic(Critic):
         self.per_step = (field_lookup(ctx.field, cand.traj[:, :, 0], cand.traj[:, :, 1])
                          - map_inflate[:, None])
         self.clear = self.per_step.min(axis=1)
+        self.gap_now, self.gap_steps = self.here, self.per_step
+        self.dip = np.zeros(cand.v.shape)
         if self.mode == "clearance":
             self.dist = np.clip(self.clear, 0.0, self.cap)
             return
@@ -219,14 +221,23 @@ class ObstacleCritic(Critic):
                             field_lookup(ctx.field, ex, ey) - map_inflate[:, None]], axis=1)
         limit = self.limit
         discs = None if self.extra_discs is None else self.extra_discs(ctx)
+        px = np.concatenate([cand.traj[:, :, 0], ex], axis=1)
+        py = np.concatenate([cand.traj[:, :, 1], ey], axis=1)
+        gaps, self.gap_now = c, self.here                  # the way's clearance: map and AGVs
         if discs is not None and len(discs):
             now = np.min(np.hypot(discs[:, 0] - x0, discs[:, 1] - y0)[None, :]
                          - (discs[None, :, 2] + inflate[:, None]), axis=1)
             limit = np.minimum(limit, np.maximum(now - 0.002, -margin))
+            to_discs = np.min(np.hypot(px[..., None] - discs[:, 0], py[..., None] - discs[:, 1])
+                              - discs[:, 2], axis=2) - inflate[:, None]
+            gaps = np.minimum(c, to_discs)
+            self.gap_now = np.minimum(self.here, now)
+        self.gap_steps = gaps[:, :cand.traj.shape[1]]
+        # the deepest the way's first metre dips below where we are (0: it never comes closer)
+        self.dip = np.minimum(np.where(s_all <= 1.0, gaps, np.inf).min(axis=1)
+                              - self.gap_now, 0.0)
         hit = c < limit[:, None]
         if discs is not None and len(discs):
-            px = np.concatenate([cand.traj[:, :, 0], ex], axis=1)
-            py = np.concatenate([cand.traj[:, :, 1], ey], axis=1)
             for dx, dy, dr in discs:
                 reach = (dr + inflate + limit)[:, None]
                 hit |= (px - dx) ** 2 + (py - dy) ** 2 < reach * reach
@@ -239,7 +250,16 @@ class ObstacleCritic(Critic):
         return self.dist
 
     def brake_preference(self, ctx, cand):
-        return self.dist
+        """The free way, and among equally short ones the way that gains clearance within a
+        second: braking round a pillar at speed, every sample's first step already crossed
+        the margin, all tied, and the first of them (the sharpest turn) led into the pillar.
+        Sensed AGVs count as well as the map: map clearance alone turned one into another.
+        Turning on the spot, the way out that never comes closer to anything beats the one
+        that grazes by: of a tie the first sample, the way that only just missed a stopped
+        AGV, held an AGV facing where it could not drive (doorway-4-0: a 90 s stand-off)."""
+        k = max(1, min(self.gap_steps.shape[1], int(round(1.0 / cand.dt))))
+        gain = np.clip(self.gap_steps[:, k - 1] - self.gap_now, -0.5, 0.5)
+        return self.dist + 0.1 * gain + 0.1 * np.maximum(self.dip, -0.5)
 
     def escape(self, ctx, cand):
         """Pushed in below the margin's floor: the samples that gain the most clearance

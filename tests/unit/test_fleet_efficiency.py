@@ -1,0 +1,64 @@
+"""Efficiency in lockstep: the world's core and every AGV's brain in one process (the same
+summary as a real run; tools/inprocess.py). Simulated-time results are deterministic, so the
+bounds below are asserted exactly as measured by `agv-fleet eval`."""
+from __future__ import annotations
+
+import pytest
+
+from agv_tools.inprocess import InProcessFleet
+from world_sim.crossings import CASES
+from world_sim.scenario import load_scenario, parse_scenario
+
+
+def run(sc):
+    """The summary, and every AGV's mode cycle by cycle."""
+    modes: dict[str, list[str]] = {a.id: [] for a in sc.agents}
+
+    def watch(fleet):
+        for i, state in fleet.last_states.items():
+            modes[i].append(state["mode"])
+
+    return InProcessFleet(sc, on_tick=watch).run(), modes
+
+
+def crossing(case: str, seed: int):
+    return parse_scenario(CASES[case][0](seed), f"{case}-{seed}").with_overrides(mapping="prior")
+
+
+def arrival_is_final(seq: list[str]) -> bool:
+    return "arrived" not in seq or set(seq[seq.index("arrived"):]) == {"arrived"}
+
+
+@pytest.mark.parametrize("mapping, bound", [("prior", 1.15), ("camera", 1.25)])
+def test_a_lone_agv_passes_the_pillar_near_the_lower_bound(mapping, bound):
+    s, modes = run(load_scenario("pillar").with_overrides(mapping=mapping))
+    assert s["success"] and s["collisions"] == []
+    assert s["efficiency"] <= bound, s["efficiency"]
+    assert arrival_is_final(modes["agv1"])
+
+
+def test_arrival_is_final_while_the_others_drive_on():
+    s, modes = run(load_scenario("paper-random").with_overrides(mapping="prior"))
+    assert s["success"]
+    early = [i for i, a in s["agents"].items() if a["time_s"] < s["makespan_s"] - 1.0]
+    assert early, "no AGV arrived early: the test needs one that waits while others drive"
+    for i in early:
+        assert modes[i].count("arrived") >= 10, modes[i]
+        assert arrival_is_final(modes[i]), (i, modes[i][modes[i].index("arrived"):])
+
+
+def test_agvs_meeting_head_on_in_a_two_lane_corridor_pass_without_giving_way():
+    s, modes = run(crossing("corridor", 0))
+    assert s["success"] and s["collisions"] == []
+    assert s["efficiency"] <= 1.5, s["efficiency"]
+    assert not any({"retreating", "yielding"} & set(m) for m in modes.values()), \
+        {i: sorted(set(m)) for i, m in modes.items()}
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_one_lane_aisle_stand_off_resolves(seed):
+    s, modes = run(crossing("aisle-1", seed))
+    assert s["success"] and s["collisions"] == [], s["collisions"]
+    assert s["efficiency"] <= 3.5, s["efficiency"]
+    # only where the map leaves no room: somebody gives way
+    assert any("retreating" in m or "yielding" in m for m in modes.values())
