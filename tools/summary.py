@@ -98,10 +98,14 @@ class SummaryBuilder:
         if d.get("bounds"):
             self.bounds = Bounds(*d["bounds"])
         for agent_id, a in (d.get("agents_info") or {}).items():
+            start = tuple(a["start"]) if a.get("start") else None
             self.agents[agent_id] = _Agent(
-                a["radius"], tuple(a["goal"]), a["goal_tolerance"],
-                tuple(a["start"]) if a.get("start") else None,
+                a["radius"], tuple(a["goal"]), a["goal_tolerance"], start,
                 float(a.get("v_max", RobotParams.v_max)))
+            # the path starts at the start pose, not at the first truth heard: the launcher's
+            # subscriptions are separate, and the first truth may come before this event
+            if start is not None:
+                self.agents[agent_id].last_xy = tuple(start[:2])
 
     def _on_truth(self, m: dict) -> None:
         self.t = m["t"]

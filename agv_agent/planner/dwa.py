@@ -206,6 +206,11 @@ class DwaPlanner:
                 return False
         return True
 
+    def tight(self, ctx) -> bool:
+        """Is the map within `turn_room` of the footprint, where a curve swings into it?"""
+        here = float(field_lookup(ctx.field, np.array([ctx.pose[0]]), np.array([ctx.pose[1]]))[0])
+        return here < self.robot.radius + self.p.turn_room
+
     def turn_in_place(self, ctx, aim, guide) -> T.Plan | None:
         """Facing far off the path, turn on the spot at the robot's rate (braking to stop on
         the path's heading) before the DWA drives again. A DWA sample's heading is judged
@@ -219,8 +224,10 @@ class DwaPlanner:
             self.turning = False
             return None
         start, until = math.radians(self.p.turn_in_place_deg), math.radians(self.p.turn_until_deg)
-        if abs(ctx.v) < 0.05:
-            start = min(start, math.radians(self.p.turn_at_rest_deg))   # nothing turns faster
+        if abs(ctx.v) < 0.05 and self.tight(ctx):
+            # from rest in a lane nothing turns faster; with room round it the AGV curves out
+            # while it speeds up (turning first cost a lone AGV a second at the start)
+            start = min(start, math.radians(self.p.turn_at_rest_deg))
         # a turn ends on the heading, not just near it: handed over while still spinning, the
         # DWA (its turn rate moves by acc_w dt a period) overshot and swung back
         done = abs(err) < until and abs(ctx.w) < self.robot.acc_w * ctx.dt

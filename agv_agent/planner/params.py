@@ -32,7 +32,8 @@ class PlannerParams:
     turn_in_place_deg: float = 35.0  # facing further off the path: turn on the spot first...
     turn_until_deg: float = 10.0     #   ...until this close to its heading (180: never)...
     turn_in_place_speed: float = 0.25  # ...when slower than this (faster, the DWA curves) [m/s]
-    turn_at_rest_deg: float = 15.0   # ...and from rest already beyond this; it turns towards
+    turn_at_rest_deg: float = 15.0   # ...and from rest already beyond this, where the map is
+    turn_room: float = 0.7           #   within this of the footprint [m]; it turns towards
     turn_aim_min: float = 0.4        #   the carrot if this far, else along the path [m]
     nav_resolution: float = 0.1      # cost-to-go grid cell [m]
     nav_refresh_s: float = 2.0       # rebuild the cost-to-go at most this often for a new map [s]

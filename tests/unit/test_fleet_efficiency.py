@@ -11,14 +11,18 @@ from world_sim.scenario import load_scenario, parse_scenario
 
 
 def run(sc):
-    """The summary, and every AGV's mode cycle by cycle."""
+    """The summary, and every AGV's mode cycle by cycle (from the states it publishes)."""
     modes: dict[str, list[str]] = {a.id: [] for a in sc.agents}
+    fleet = InProcessFleet(sc)
+    feed = fleet.builder.feed
 
-    def watch(fleet):
-        for i, state in fleet.last_states.items():
-            modes[i].append(state["mode"])
+    def watch(msg_type, msg):
+        if msg_type == "state" and not msg.get("hello"):
+            modes[msg["id"]].append(msg["mode"])
+        feed(msg_type, msg)
 
-    return InProcessFleet(sc, on_tick=watch).run(), modes
+    fleet.builder.feed = watch
+    return fleet.run(), modes
 
 
 def crossing(case: str, seed: int):
