@@ -178,8 +178,8 @@ class Sense(TypedDict):
     t: _Time
     enc: _list(_num(int, -2**62, 2**62), n=2)             # cumulative ticks left, right
     depth: NotRequired[Annotated[bytes, Meta(max_length=MAX_PAYLOAD)]]   # 16-bit PNG
-    intrinsics: NotRequired[_map(_Coord)]
-    fix: NotRequired[_list(_Coord, n=3)]
+    intrinsics: NotRequired[_map(_Coord)]  # pinhole fx, fy, cx, cy, size, range, mounting
+    fix: NotRequired[_list(_Coord, n=3)]                # localisation fix x, y, theta, when due
     hear: _map(_LinkRow, max_len=4096)    # link row for this agent: sender id -> [loss, delay]
     halted: NotRequired[bool]                               # collided / braked by the world
     # agents within r_c + a margin (radio permitting or not): whose states to subscribe to,
@@ -192,8 +192,8 @@ class Cmd(TypedDict):
 
     ver: _Ver
     tick: _Tick
-    v: _Speed
-    w: _Speed
+    v: _Speed                                           # linear velocity [m/s]
+    w: _Speed  # angular velocity, positive turns left [rad/s]
 
 
 class State(TypedDict):
@@ -203,19 +203,19 @@ class State(TypedDict):
     id: _Id
     tick: _Tick
     t: _Time
-    pose: _list(_Coord, n=3)
-    v: _Speed
-    w: _Speed
-    vd: _list(_Speed, n=4)
-    radius: _num(float, 0.01, 10.0)
-    priority: _num(int, -2**31, 2**31)
-    mode: Literal[MODES]
-    goal: _list(_Coord, n=2)
-    plan_ms: NotRequired[_num(float, 0.0, 1e6)]
+    pose: _list(_Coord, n=3)                            # x, y, theta [m, rad], from odometry
+    v: _Speed                                           # linear velocity [m/s]
+    w: _Speed                                           # angular velocity [rad/s]
+    vd: _list(_Speed, n=4)                              # V_d: v_lo, v_hi, w_lo, w_hi reachable next
+    radius: _num(float, 0.01, 10.0)                     # footprint disc [m]
+    priority: _num(int, -2**31, 2**31)                  # task priority: larger goes first
+    mode: Literal[MODES]                                # what the AGV is doing
+    goal: _list(_Coord, n=2)                            # x, y [m]
+    plan_ms: NotRequired[_num(float, 0.0, 1e6)]         # time of the last plan [ms]
     # making room for a higher AGV, this one acts with that AGV's precedence (priority
     # inheritance): those in its way make room for it in turn
     acts_for: NotRequired[_Id]
-    acts_priority: NotRequired[_num(int, -2**31, 2**31)]
+    acts_priority: NotRequired[_num(int, -2**31, 2**31)]  # that precedence
     stamp_ns: NotRequired[_num(int, 0, 2**63 - 1)]              # wall clock at publish
     # published before the run starts, to open routes to every peer; never planned with
     hello: NotRequired[bool]
@@ -228,11 +228,11 @@ class Plan(TypedDict):
     id: _Id
     tick: _Tick
     t: _Time
-    traj: _Rows3
-    mpc: NotRequired[_Rows3]
-    samples: NotRequired[_list(_list(_Speed, n=2))]
-    scores: NotRequired[_map(_list(_num(float, -1e12, 1e12)))]
-    rejected: NotRequired[_map(_num(int, 0, 2**31))]
+    traj: _Rows3                                        # the chosen DWA trajectory
+    mpc: NotRequired[_Rows3]                            # the MPC's predicted poses
+    samples: NotRequired[_list(_list(_Speed, n=2))]     # every (v, w) sample
+    scores: NotRequired[_map(_list(_num(float, -1e12, 1e12)))]  # critic -> scores
+    rejected: NotRequired[_map(_num(int, 0, 2**31))]    # reason -> samples cut
 
 
 class Map(TypedDict):
@@ -244,11 +244,11 @@ class Map(TypedDict):
     id: _Id
     tick: _Tick
     t: _Time
-    resolution: _num(float, 1e-4, 100.0)
+    resolution: _num(float, 1e-4, 100.0)                # cell size [m]
     origin: _list(_Coord, n=2)              # world x, y of cell (0, 0)'s corner
-    width: _num(int, 1, 1 << 15)
-    height: _num(int, 1, 1 << 15)
-    cells: Annotated[bytes, Meta(max_length=MAX_PAYLOAD)]
+    width: _num(int, 1, 1 << 15)                        # cells
+    height: _num(int, 1, 1 << 15)                       # cells
+    cells: Annotated[bytes, Meta(max_length=MAX_PAYLOAD)]  # PNG of uint8 (height, width)
 
 
 class Stats(TypedDict):
@@ -258,10 +258,10 @@ class Stats(TypedDict):
     id: _Id
     tick: _Tick
     t: _Time
-    counters: _map(_num(float, -1e15, 1e15))
+    counters: _map(_num(float, -1e15, 1e15))            # name -> value (times in ms)
     # counts of state latencies in agv_agent.latency's bins, so a fleet can pool them
     latency_hist: NotRequired[_list(_num(int, 0, 2**62), n=latency.N_BINS)]
-    final: NotRequired[bool]
+    final: NotRequired[bool]                            # the last report, sent at exit
 
 
 class Links(TypedDict):
@@ -276,11 +276,11 @@ class Events(TypedDict):
     ver: _Ver
     tick: _Tick
     t: _Time
-    kind: Annotated[str, Meta(max_length=64)]
-    a: NotRequired[_Id]
-    b: NotRequired[_Id]
-    xy: NotRequired[_list(_Coord, n=2)]
-    detail: NotRequired[_Free]
+    kind: Annotated[str, Meta(max_length=64)]           # collision, arrived, run_end, ...
+    a: NotRequired[_Id]                                 # the agent it is about
+    b: NotRequired[_Id]                                 # the other: an agent, "obstacle" or "wall"
+    xy: NotRequired[_list(_Coord, n=2)]                 # where [m]
+    detail: NotRequired[_Free]                          # kind-specific details
 
 
 class Truth(TypedDict):
@@ -290,28 +290,28 @@ class Truth(TypedDict):
     agents: _map(_list(_Coord, n=5))                         # x, y, th, v, w
     # positions at every physics substep of the last period, for exact separations
     sub: NotRequired[_map(_Rows3)]
-    status: NotRequired[_map(Annotated[str, Meta(max_length=32)])]
+    status: NotRequired[_map(Annotated[str, Meta(max_length=32)])]  # agent -> driving, arrived, ...
 
 
 class Faults(TypedDict):
     ver: _Ver
-    kind: Literal[FAULT_KINDS]
-    agents: NotRequired[_list(_Id, max_len=4096)]
-    at: NotRequired[_num(float, 0.0, 1e9)]
-    duration: NotRequired[_num(float, 0.0, 1e9)]
-    probability: NotRequired[_num(float, 0.0, 1.0)]
-    delay_ms: NotRequired[_num(float, 0.0, 1e6)]
-    groups: NotRequired[_Free]
-    pairs: NotRequired[_Free]
-    restart: NotRequired[bool]
+    kind: Literal[FAULT_KINDS]                          # clear ends every active fault
+    agents: NotRequired[_list(_Id, max_len=4096)]       # the agents it applies to
+    at: NotRequired[_num(float, 0.0, 1e9)]              # sim time to start [s]; absent: now
+    duration: NotRequired[_num(float, 0.0, 1e9)]        # [s]
+    probability: NotRequired[_num(float, 0.0, 1.0)]     # loss probability
+    delay_ms: NotRequired[_num(float, 0.0, 1e6)]        # added delay [ms]
+    groups: NotRequired[_Free]                          # partition: groups hearing only each other
+    pairs: NotRequired[_Free]                           # drop: [sender, receiver] pairs
+    restart: NotRequired[bool]                          # kill_agent: restart when it ends
 
 
 class Config(TypedDict):
     """The world's reply to an agent's config query."""
 
     ver: _Ver
-    agent: _map(_Free)
-    world: _map(_Free)
+    agent: _map(_Free)                                  # id, start, goal, priority, robot, sections
+    world: _map(_Free)                                  # scenario, seed, bounds, radio, obstacles
 
 
 SCHEMAS: dict[str, type] = {

@@ -20,7 +20,7 @@ class RobotParams:
     wheel_base: float = 0.3          # L in eq 4-6 [m]
     ticks_per_rev: int = 4096        # encoder pulses per wheel revolution (incl. gear ratio)
     v_min: float = 0.0               # eq 9 [m/s]; 0: the paper's AGVs do not reverse
-    v_max: float = 0.8
+    v_max: float = 0.8               # eq 9 [m/s]
     w_max: float = 1.5               # |omega| limit [rad/s]
     acc_v: float = 1.0               # v' in eq 10 [m/s^2]
     acc_w: float = 3.0               # omega' in eq 10 [rad/s^2]

@@ -32,6 +32,8 @@ PLUGIN_COMMANDS = {
     "inject": ("inject", "inject a fault into a running fleet"),
     "router": ("router", "run a Zenoh router (rendezvous for clients on a LAN)"),
     "secure": ("secure", "generate credentials, an ACL and per-process Zenoh configs"),
+    "results": ("results", "render the committed result files (docs/results) into the docs"),
+    "docs": ("docs", "write the generated docs (docs/protocol.md, docs/scenarios.md)"),
 }
 
 

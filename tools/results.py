@@ -1,0 +1,164 @@
+"""Render the committed result files into the docs.
+
+  agv-fleet results            rewrite every results block of README.md and docs/benchmarks.md
+  agv-fleet results --check    exit 1 when a block differs from what its file renders
+
+A block is the text between `<!-- results:NAME -->` and `<!-- /results:NAME -->`; NAME is the
+result file `docs/results/NAME.json`, written by `agv-fleet eval ... --out DIR` (its
+`eval_<suite>.json`, copied under a name of its own by `make results`). Each table is followed
+by the line naming the command, commit, date and machine the file came from, and by the runs
+that failed, per planner, read from the file's rows.
+"""
+from __future__ import annotations
+
+import json
+import re
+import sys
+from pathlib import Path
+
+DEFAULT_DIR = Path("docs/results")
+DEFAULT_TARGETS = (Path("README.md"), Path("docs/benchmarks.md"))
+_BLOCK = re.compile(r"(<!-- results:(?P<name>[\w.-]+) -->\n)(?P<body>.*?)"
+                    r"(<!-- /results:(?P=name) -->)", re.S)
+
+HEADER = ("scenario", "planner", "success", "collisions", "min sep m", "makespan s",
+          "efficiency mean / worst", "path m")
+
+
+class ResultsError(ValueError):
+    """A result file or a block that cannot be rendered; str() names the file."""
+
+
+def _num(value, fmt: str) -> str:
+    return "-" if value is None else format(value, fmt)
+
+
+def _row(t: dict) -> list[str]:
+    """A table row of an eval result: efficiency is makespan / its lower bound (1 is best)."""
+    ok = round(t["success_rate"] * t["runs"])
+    return [t["scenario"], t["variant"], f"{ok}/{t['runs']}", str(t["collisions"]),
+            _num(t["min_separation_m"], ".3f"), _num(t["makespan_s_mean"], ".1f"),
+            f"{_num(t['efficiency_mean'], '.2f')} / {_num(t['efficiency_worst'], '.2f')}",
+            _num(t["path_length_m_mean"], ".1f")]
+
+
+def failures(runs: list[dict]) -> list[str]:
+    """One line per planner whose runs failed: where it touched (a collision) and where it did
+    not arrive in time (stuck: a deadlock or a stall), scenario by scenario with the seeds."""
+    by_variant: dict[str, dict[str, dict[str, list]]] = {}
+    for r in runs:
+        if r.get("success"):
+            continue
+        if "success" not in r:
+            kind = f"did not run (exit {r.get('exit')})"
+        elif r.get("collisions"):
+            kind = "touches"
+        else:
+            kind = "stuck"
+        by_variant.setdefault(r["variant"], {}).setdefault(kind, {}) \
+            .setdefault(r["scenario"], []).append(r)
+    lines = []
+    for variant, kinds in sorted(by_variant.items()):
+        parts = []
+        for kind in ("touches", "stuck", *sorted(k for k in kinds if k.startswith("did not"))):
+            if kind not in kinds:
+                continue
+            where = []
+            for scenario, rs in sorted(kinds[kind].items()):
+                seeds = ", ".join(str(r["seed"]) for r in sorted(rs, key=lambda r: r["seed"]))
+                extra = ""
+                if kind == "touches":
+                    seps = [r["min_separation_m"] for r in rs
+                            if r.get("min_separation_m") is not None]
+                    extra = f", {sum(r['collisions'] for r in rs)} collisions" + (
+                        f", min sep {min(seps):.3f} m" if seps else "")
+                where.append(f"{scenario} (seed{'s' if len(rs) > 1 else ''} {seeds}{extra})")
+            label = {"touches": "touches in", "stuck": "stuck (not all arrived) in"}.get(
+                kind, f"{kind} in")
+            parts.append(f"{label} {'; '.join(where)}")
+        lines.append(f"- **{variant}** {'; '.join(parts)}.")
+    return lines
+
+
+def provenance_line(prov: dict) -> str:
+    """The command, commit, date and machine of a result file, on one line."""
+    commit = (prov.get("commit") or "unknown")[:10] + (" (dirty)" if prov.get("dirty") else "")
+    m = prov.get("machine") or {}
+    machine = f"{m.get('system', '?')} {m.get('machine', '?')}, {m.get('cpus', '?')} CPUs, " \
+              f"Python {m.get('python', '?')}"
+    date = str(prov.get("date") or "unknown")[:10]
+    return f"<sub>`{prov.get('command', '?')}` · commit {commit} · {date} · {machine}</sub>"
+
+
+def render(data: dict, source: str = "<result>") -> str:
+    """A result file (an eval's JSON) as a markdown table, its provenance line and its
+    failures."""
+    try:
+        table, prov, runs = data["table"], data["provenance"], data.get("runs", [])
+        lines = ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
+        lines += ["| " + " | ".join(_row(t)) + " |" for t in table]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ResultsError(f"{source}: not an eval result file ({type(exc).__name__}: {exc}); "
+                           "write one with `agv-fleet eval SUITE --out DIR`") from None
+    lines += ["", provenance_line(prov)]
+    fails = failures(runs)
+    if fails:
+        lines += ["", "Runs that failed:", *fails]
+    return "\n".join(lines) + "\n"
+
+
+def load(results_dir: Path, name: str) -> dict:
+    path = results_dir / f"{name}.json"
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ResultsError(f"{path}: no such result file (`make results` writes it)") from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ResultsError(f"{path}: cannot read: {exc}") from None
+
+
+def rendered(text: str, results_dir: Path, source: str = "<doc>") -> str:
+    """`text` with every results block replaced by what its file renders."""
+    def block(m: re.Match) -> str:
+        name = m["name"]
+        body = render(load(results_dir, name), str(results_dir / f"{name}.json"))
+        return f"{m.group(1)}{body}{m.group(4)}"
+
+    return _BLOCK.sub(block, text)
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("files", nargs="*", type=Path,
+                        help="markdown files with results blocks (default: README.md "
+                             "docs/benchmarks.md)")
+    parser.add_argument("--dir", type=Path, default=DEFAULT_DIR,
+                        help="folder of the result files (default docs/results)")
+    parser.add_argument("--check", action="store_true",
+                        help="change nothing; exit 1 when a block is not what its file renders")
+
+
+def main(args) -> int:
+    files = args.files or list(DEFAULT_TARGETS)
+    stale = []
+    for path in files:
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            print(f"error: {path}: cannot read: {exc}", file=sys.stderr)
+            return 2
+        try:
+            new = rendered(text, args.dir, str(path))
+        except ResultsError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        if new == text:
+            continue
+        stale.append(path)
+        if not args.check:
+            path.write_text(new)
+            print(f"rendered {path}")
+    if args.check and stale:
+        print(f"error: results blocks out of date in {', '.join(map(str, stale))}: run "
+              "`agv-fleet results` (or `make results` to rerun the suites)", file=sys.stderr)
+        return 1
+    return 0
