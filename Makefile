@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 LOCK := requirements-dev.lock
 LOWEST := .venv-lowest
 
-.PHONY: demo test unit integration lint lowest bench clean venv sysdeps lock
+.PHONY: demo test unit integration lint lowest bench results docs clean venv sysdeps lock
 
 $(STAMP): pyproject.toml $(LOCK)
 	$(PY) -m venv $(VENV)
@@ -71,6 +71,39 @@ lowest: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/agv-fleet bench planner
 	$(BIN)/agv-fleet bench lockstep
+
+# The result tables of README.md and docs/benchmarks.md: rerun every suite (lockstep runs
+# with the world's core and the brains in one process where the suite allows it: the same
+# summaries), keep each eval's JSON in docs/results/NAME.json, render the tables, and write
+# the generated docs; then the benchmarks, on a machine doing nothing else. Commit docs/
+# afterwards. Takes hours on 2 cores.
+RESULT_RUNS := runs/results
+RESULT_NAMES := paper crossings warehouse-16 warehouse-32 random dropout tracker
+results: $(STAMP)
+	$(BIN)/agv-fleet eval paper --planners baseline,improved,orca --in-process --out $(RESULT_RUNS)/paper
+	$(BIN)/agv-fleet eval crossings --planners improved,orca --map prior --in-process --out $(RESULT_RUNS)/crossings
+	$(BIN)/agv-fleet eval warehouse --agents 16 --n 8 --in-process --out $(RESULT_RUNS)/warehouse-16
+	$(BIN)/agv-fleet eval warehouse --agents 32 --n 4 --in-process --out $(RESULT_RUNS)/warehouse-32
+	$(BIN)/agv-fleet eval random --in-process --out $(RESULT_RUNS)/random
+	$(BIN)/agv-fleet eval dropout --in-process --out $(RESULT_RUNS)/dropout
+	$(BIN)/agv-fleet eval tracker --in-process --out $(RESULT_RUNS)/tracker
+	mkdir -p docs/results
+	for name in $(RESULT_NAMES); do cp $(RESULT_RUNS)/$$name/eval_*.json docs/results/$$name.json; done
+	$(BIN)/agv-fleet bench planner --kind baseline > docs/results/bench-planner-baseline.json
+	$(BIN)/agv-fleet bench planner > docs/results/bench-planner.json
+	$(BIN)/agv-fleet bench planner --neighbours 10 > docs/results/bench-planner-10.json
+	$(BIN)/agv-fleet bench planner --kind orca > docs/results/bench-planner-orca.json
+	$(BIN)/agv-fleet bench mpc > docs/results/bench-mpc.json
+	$(BIN)/agv-fleet bench perception > docs/results/bench-perception.json
+	$(BIN)/agv-fleet bench lockstep --map prior > docs/results/bench-lockstep-prior.json
+	$(BIN)/agv-fleet bench lockstep > docs/results/bench-lockstep.json
+	$(BIN)/agv-fleet results
+	$(BIN)/agv-fleet docs
+
+# protocol.md and scenarios.md from the code; the result tables from docs/results
+docs: $(STAMP)
+	$(BIN)/agv-fleet docs
+	$(BIN)/agv-fleet results
 
 clean:
 	rm -rf $(VENV) $(LOWEST) runs build *.egg-info

@@ -231,7 +231,11 @@ def cmd_bench(args) -> int:
     except ScenarioError as exc:        # a bad --set, named
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(json.dumps(result))
+    from agv_tools.provenance import provenance
+
+    # where the numbers came from, so a committed file renders with it (`agv-fleet results`)
+    print(json.dumps({**result, "provenance": provenance()} if isinstance(result, dict)
+                     else result))
     return 0
 
 

@@ -3,7 +3,8 @@
   agv-fleet results            rewrite every results block of README.md and docs/benchmarks.md
   agv-fleet results --check    exit 1 when a block differs from what its file renders
 
-A block is the text between `<!-- results:NAME -->` and `<!-- /results:NAME -->`; NAME is the
+A block is the text between `<!-- results:NAME -->` and `<!-- /results:NAME -->` (or
+`results:NAME:totals`, a row per planner over each category or the whole suite); NAME is the
 result file `docs/results/NAME.json`, written by `agv-fleet eval ... --out DIR` (its
 `eval_<suite>.json`, copied under a name of its own by `make results`). Each table is followed
 by the line naming the command, commit, date and machine the file came from, and by the runs
@@ -18,8 +19,9 @@ from pathlib import Path
 
 DEFAULT_DIR = Path("docs/results")
 DEFAULT_TARGETS = (Path("README.md"), Path("docs/benchmarks.md"))
-_BLOCK = re.compile(r"(<!-- results:(?P<name>[\w.-]+) -->\n)(?P<body>.*?)"
-                    r"(<!-- /results:(?P=name) -->)", re.S)
+_BLOCK = re.compile(r"(<!-- results:(?P<tag>(?P<name>[\w.-]+)(?::(?P<view>\w+))?) -->\n)"
+                    r"(?P<body>.*?)(<!-- /results:(?P=tag) -->)", re.S)
+VIEWS = ("scenarios", "totals")   # a row per scenario and planner; per category (or suite)
 
 HEADER = ("scenario", "planner", "success", "collisions", "min sep m", "makespan s",
           "efficiency mean / worst", "path m")
@@ -70,7 +72,7 @@ def failures(runs: list[dict]) -> list[str]:
                 if kind == "touches":
                     seps = [r["min_separation_m"] for r in rs
                             if r.get("min_separation_m") is not None]
-                    extra = f", {sum(r['collisions'] for r in rs)} collisions" + (
+                    extra = f": {sum(r['collisions'] for r in rs)} collisions" + (
                         f", min sep {min(seps):.3f} m" if seps else "")
                 where.append(f"{scenario} (seed{'s' if len(rs) > 1 else ''} {seeds}{extra})")
             label = {"touches": "touches in", "stuck": "stuck (not all arrived) in"}.get(
@@ -90,11 +92,38 @@ def provenance_line(prov: dict) -> str:
     return f"<sub>`{prov.get('command', '?')}` · commit {commit} · {date} · {machine}</sub>"
 
 
-def render(data: dict, source: str = "<result>") -> str:
+def totals(runs: list[dict], suite: str) -> list[dict]:
+    """The table over whole categories (crossings: open, single-lane) or the whole suite, a row
+    per planner, aggregated as the eval aggregates its scenarios."""
+    from agv_tools.evaluate import table
+
+    return table([{**r, "scenario": r.get("category") or f"{suite} (all)", "category": ""}
+                  for r in runs])
+
+
+def render_bench(data: dict, source: str) -> str:
+    """A benchmark's JSON (what `agv-fleet bench NAME` prints) as one line of its scalar
+    results, and its provenance line."""
+    items = [(k, v) for k, v in data.items()
+             if k != "provenance" and isinstance(v, (int, float, str)) and not isinstance(v, bool)]
+    if not items:
+        raise ResultsError(f"{source}: no scalar results to show")
+    text = " · ".join(f"`{k}` {format(v, '.4g') if isinstance(v, float) else v}"
+                      for k, v in items)
+    return f"{text}\n\n{provenance_line(data['provenance'])}\n"
+
+
+def render(data: dict, source: str = "<result>", view: str = "scenarios") -> str:
     """A result file (an eval's JSON) as a markdown table, its provenance line and its
     failures."""
+    if "table" not in data and "provenance" in data and view == "scenarios":
+        return render_bench(data, source)
+    if view not in VIEWS:
+        raise ResultsError(f"{source}: no view {view!r} (one of {', '.join(VIEWS)})")
     try:
         table, prov, runs = data["table"], data["provenance"], data.get("runs", [])
+        if view == "totals":
+            table = totals(runs, data.get("suite", "suite"))
         lines = ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
         lines += ["| " + " | ".join(_row(t)) + " |" for t in table]
     except (KeyError, TypeError, ValueError) as exc:
@@ -121,8 +150,9 @@ def rendered(text: str, results_dir: Path, source: str = "<doc>") -> str:
     """`text` with every results block replaced by what its file renders."""
     def block(m: re.Match) -> str:
         name = m["name"]
-        body = render(load(results_dir, name), str(results_dir / f"{name}.json"))
-        return f"{m.group(1)}{body}{m.group(4)}"
+        body = render(load(results_dir, name), str(results_dir / f"{name}.json"),
+                      m["view"] or "scenarios")
+        return f"{m.group(1)}{body}{m.group(6)}"
 
     return _BLOCK.sub(block, text)
 

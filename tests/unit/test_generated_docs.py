@@ -95,7 +95,7 @@ def test_a_table_names_its_source_and_its_failures():
     assert "| s1 | orca | 0/2 | 3 | -0.012 | - | - / - | 12.3 |" in text
     assert "`agv-fleet eval paper` · commit 0123456789 · 2030-01-02 · Linux x86_64, 2 CPUs" \
         in text
-    assert "- **orca** touches in s1 (seed 0, 3 collisions, min sep -0.012 m); " \
+    assert "- **orca** touches in s1 (seed 0: 3 collisions, min sep -0.012 m); " \
         "stuck (not all arrived) in s1 (seed 1)." in text
     assert "improved" not in text.split("Runs that failed:")[1]
 
