@@ -83,7 +83,8 @@ def type_text(s: dict) -> str:
         return "bool"
     if t == "string":
         if s.get("contentEncoding") == "base64":
-            return f"bytes (≤ {int(s['maxLength']) * 3 // 4} B)"
+            n = int(s["maxLength"]) * 3 // 4          # the schema bounds the base64 text
+            return f"bytes (≤ {n >> 20} MiB)" if n >= 1 << 20 else f"bytes (≤ {n} B)"
         return f"str (≤ {s['maxLength']})" if "maxLength" in s else "str"
     if t == "array":
         n_lo, n_hi = s.get("minItems"), s.get("maxItems")

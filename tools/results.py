@@ -70,10 +70,13 @@ def failures(runs: list[dict]) -> list[str]:
                 seeds = ", ".join(str(r["seed"]) for r in sorted(rs, key=lambda r: r["seed"]))
                 extra = ""
                 if kind == "touches":
+                    n = sum(r["collisions"] for r in rs)
                     seps = [r["min_separation_m"] for r in rs
                             if r.get("min_separation_m") is not None]
-                    extra = f": {sum(r['collisions'] for r in rs)} collisions" + (
-                        f", min sep {min(seps):.3f} m" if seps else "")
+                    # a collision may be with an obstacle: the AGV gap says only if two met
+                    overlap = f", AGVs overlap {-min(seps):.3f} m" if seps and min(seps) < 0 \
+                        else ""
+                    extra = f": {n} collision{'s' if n != 1 else ''}{overlap}"
                 where.append(f"{scenario} (seed{'s' if len(rs) > 1 else ''} {seeds}{extra})")
             label = {"touches": "touches in", "stuck": "stuck (not all arrived) in"}.get(
                 kind, f"{kind} in")

@@ -95,7 +95,7 @@ def test_a_table_names_its_source_and_its_failures():
     assert "| s1 | orca | 0/2 | 3 | -0.012 | - | - / - | 12.3 |" in text
     assert "`agv-fleet eval paper` · commit 0123456789 · 2030-01-02 · Linux x86_64, 2 CPUs" \
         in text
-    assert "- **orca** touches in s1 (seed 0: 3 collisions, min sep -0.012 m); " \
+    assert "- **orca** touches in s1 (seed 0: 3 collisions, AGVs overlap 0.012 m); " \
         "stuck (not all arrived) in s1 (seed 1)." in text
     assert "improved" not in text.split("Runs that failed:")[1]
 
@@ -119,3 +119,20 @@ def test_a_missing_result_file_is_named(tmp_path, capsys):
     doc.write_text("<!-- results:nope -->\n<!-- /results:nope -->\n")
     assert results.main(argparse.Namespace(files=[doc], dir=tmp_path, check=True)) == 2
     assert "nope.json: no such result file" in capsys.readouterr().err
+
+
+def test_totals_aggregate_each_planner_over_the_suite_or_its_categories():
+    def run(variant, seed, ok, category=""):
+        return {"scenario": f"s{seed}", "variant": variant, "seed": seed, "exit": 0,
+                "success": ok, "collisions": 0 if ok else 1, "min_separation_m": 0.1 * seed,
+                "makespan_s": 10.0 + seed if ok else None, "efficiency": 1.0 + seed / 10,
+                "path_length_m": 5.0, "tracking_error_m": None, "control_effort": 0.0,
+                "category": category}
+
+    text = results.render({**_result([run("a", 1, True), run("a", 2, False),
+                                      run("b", 1, True)]), "suite": "paper"}, view="totals")
+    assert "| paper (all) | a | 1/2 | 1 | 0.100 | 11.0 | 1.15 / 1.20 | 5.0 |" in text
+    assert "| paper (all) | b | 1/1 |" in text
+    text = results.render(_result([run("a", 1, True, "open"), run("a", 2, True, "narrow")]),
+                          view="totals")
+    assert "| narrow | a | 1/1 |" in text and "| open | a | 1/1 |" in text
