@@ -62,7 +62,7 @@ class RunOptions:
     # fall behind real time. Nice 5 gives them ~3x an agent's weight when they need it.
     agent_nice: int = 5
     # realtime on one box: agent k on CPU k mod the CPUs (the world and the launcher float).
-    # An overloaded 32-AGV fleet then migrates no agent between cores (README, big-fleet).
+    # An overloaded 32-AGV fleet then migrates no agent between cores (docs/benchmarks.md).
     pin_agents: bool = False
     start_timeout_s: float = 120.0         # N Python processes importing numpy on 2 cores
     end_timeout_s: float = 20.0            # after run_end, how long children may take to exit
@@ -181,8 +181,8 @@ class Fleet:
         return exits
 
 
-# Measured on a 2-core box (README "big-fleet profile"): with the default profile a realtime
-# fleet keeps up to about 4 camera-mapping AGVs per core and falls off a cliff by 8; the
+# Measured on a 2-core box (docs/benchmarks.md, the fleet profiles): with the default profile
+# a realtime fleet keeps up to about 4 camera-mapping AGVs per core and falls off a cliff by 8; the
 # big-fleet profile keeps 8 per core and misses 0.08-0.19 at 16; the large-fleet profile
 # keeps 16 per core (0.001-0.006 missed at N = 32 on 2 cores).
 AGENTS_PER_CORE_DEFAULT_PROFILE = 8
@@ -211,11 +211,11 @@ def load_hint(sc: Scenario, cores: int | None) -> str | None:
     if len(camera) >= AGENTS_PER_CORE_BIG_FLEET * cores and not_large:
         return head + (f"{LARGE_FLEET_FLAGS} plans every third cycle on 2.5 Hz frames of every "
                        "second pixel, about 60 % less CPU per agent, and --pin-agents keeps "
-                       "each agent on one core (README, 'large-fleet profile')")
+                       "each agent on one core (docs/benchmarks.md, the fleet profiles)")
     if len(default) >= AGENTS_PER_CORE_DEFAULT_PROFILE * cores:
         return head + (f"{BIG_FLEET_FLAGS} plans every other cycle and maps every second "
                        "pixel, 35-45 % less CPU per agent, and --pin-agents keeps each agent "
-                       "on one core (README, 'big-fleet profile')")
+                       "on one core (docs/benchmarks.md, the fleet profiles)")
     return None
 
 

@@ -127,8 +127,17 @@ def render(data: dict, source: str = "<result>", view: str = "scenarios") -> str
         table, prov, runs = data["table"], data["provenance"], data.get("runs", [])
         if view == "totals":
             table = totals(runs, data.get("suite", "suite"))
-        lines = ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
-        lines += ["| " + " | ".join(_row(t)) + " |" for t in table]
+        # the tracker suite compares trackers: its variants are trackers, and what a tracker
+        # changes is the input effort and the tracking error
+        tracker = data.get("suite") == "tracker"
+        head = [*HEADER, "Σ‖Δu‖²", "tracking error m"] if tracker else list(HEADER)
+        if tracker:
+            head[1] = "tracker"
+        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for t in table:
+            cells = _row(t) + ([_num(t.get("control_effort_mean"), ".2f"),
+                                _num(t.get("tracking_error_m_mean"), ".4f")] if tracker else [])
+            lines.append("| " + " | ".join(cells) + " |")
     except (KeyError, TypeError, ValueError) as exc:
         raise ResultsError(f"{source}: not an eval result file ({type(exc).__name__}: {exc}); "
                            "write one with `agv-fleet eval SUITE --out DIR`") from None
