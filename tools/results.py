@@ -100,8 +100,9 @@ def totals(runs: list[dict], suite: str) -> list[dict]:
     per planner, aggregated as the eval aggregates its scenarios."""
     from agv_tools.evaluate import table
 
-    return table([{**r, "scenario": r.get("category") or f"{suite} (all)", "category": ""}
-                  for r in runs])
+    scenarios = {r["scenario"] for r in runs}
+    whole = scenarios.pop() if len(scenarios) == 1 else f"{suite} (all)"
+    return table([{**r, "scenario": r.get("category") or whole, "category": ""} for r in runs])
 
 
 def render_bench(data: dict, source: str) -> str:
