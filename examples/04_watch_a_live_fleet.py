@@ -24,6 +24,8 @@ def main(endpoint, ns="agv", timeout_s=300.0):
     ended, seen = threading.Event(), {}
 
     def on_state(sample):
+        if ended.is_set():          # an agent's last states may come after the world's end
+            return
         s = msgspec.msgpack.decode(sample.payload.to_bytes())
         if s["id"] not in seen or s["tick"] - seen[s["id"]] >= 10:   # once a second
             seen[s["id"]] = s["tick"]

@@ -29,7 +29,8 @@ def test_04_plain_zenoh_watches_a_fleet_run_to_its_end(tmp_path):
                 watcher.kill()
                 watcher.communicate()
         assert world.wait(timeout=60) == 0
-    assert watcher.returncode == 0, err
+    assert watcher.returncode == 0, (out, err)
     lines = out.splitlines()
-    assert any(line.startswith("t=") and "agv1 at" in line for line in lines), out
-    assert "arrived agv1" in out and lines[-1].endswith("run_end ")
+    assert any(line.startswith("t=") and "agv1 at" in line for line in lines), (out, err)
+    # states and events come on different keys, in no fixed order between them
+    assert "arrived agv1" in out and any(line.endswith("run_end ") for line in lines), out
