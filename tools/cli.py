@@ -32,6 +32,8 @@ PLUGIN_COMMANDS = {
     "inject": ("inject", "inject a fault into a running fleet"),
     "router": ("router", "run a Zenoh router (rendezvous for clients on a LAN)"),
     "secure": ("secure", "generate credentials, an ACL and per-process Zenoh configs"),
+    "results": ("results", "render the committed result files (docs/results) into the docs"),
+    "docs": ("docs", "write the generated docs (docs/protocol.md, docs/scenarios.md)"),
 }
 
 
@@ -229,7 +231,11 @@ def cmd_bench(args) -> int:
     except ScenarioError as exc:        # a bad --set, named
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(json.dumps(result))
+    from agv_tools.provenance import provenance
+
+    # where the numbers came from, so a committed file renders with it (`agv-fleet results`)
+    print(json.dumps({**result, "provenance": provenance()} if isinstance(result, dict)
+                     else result))
     return 0
 
 
