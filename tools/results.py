@@ -85,14 +85,14 @@ def failures(runs: list[dict]) -> list[str]:
     return lines
 
 
-def provenance_line(prov: dict) -> str:
-    """The command, commit, date and machine of a result file, on one line."""
-    commit = (prov.get("commit") or "unknown")[:10] + (" (dirty)" if prov.get("dirty") else "")
+def provenance_line(prov: dict, source: str = "") -> str:
+    """The command and machine of a result file, on one line. Its commit and date stay in the
+    file (`source`): the rendered text names the project, not the moment it was measured."""
     m = prov.get("machine") or {}
     machine = f"{m.get('system', '?')} {m.get('machine', '?')}, {m.get('cpus', '?')} CPUs, " \
               f"Python {m.get('python', '?')}"
-    date = str(prov.get("date") or "unknown")[:10]
-    return f"<sub>`{prov.get('command', '?')}` · commit {commit} · {date} · {machine}</sub>"
+    where = f" · `{source}` (commit, date)" if source else ""
+    return f"<sub>`{prov.get('command', '?')}` · {machine}{where}</sub>"
 
 
 def totals(runs: list[dict], suite: str) -> list[dict]:
@@ -114,7 +114,7 @@ def render_bench(data: dict, source: str) -> str:
         raise ResultsError(f"{source}: no scalar results to show")
     text = " · ".join(f"`{k}` {format(v, '.4g') if isinstance(v, float) else v}"
                       for k, v in items)
-    return f"{text}\n\n{provenance_line(data['provenance'])}\n"
+    return f"{text}\n\n{provenance_line(data['provenance'], source)}\n"
 
 
 def render(data: dict, source: str = "<result>", view: str = "scenarios") -> str:
@@ -142,7 +142,7 @@ def render(data: dict, source: str = "<result>", view: str = "scenarios") -> str
     except (KeyError, TypeError, ValueError) as exc:
         raise ResultsError(f"{source}: not an eval result file ({type(exc).__name__}: {exc}); "
                            "write one with `agv-fleet eval SUITE --out DIR`") from None
-    lines += ["", provenance_line(prov)]
+    lines += ["", provenance_line(prov, source)]
     fails = failures(runs)
     if fails:
         lines += ["", "Runs that failed:", *fails]
@@ -159,11 +159,21 @@ def load(results_dir: Path, name: str) -> dict:
         raise ResultsError(f"{path}: cannot read: {exc}") from None
 
 
+def _shown(path: Path) -> str:
+    """A result file's path as the docs name it: from the project's root when inside it (the
+    rendered text must not depend on where the command ran)."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        return str(Path(path).resolve().relative_to(root))
+    except ValueError:
+        return str(path)
+
+
 def rendered(text: str, results_dir: Path, source: str = "<doc>") -> str:
     """`text` with every results block replaced by what its file renders."""
     def block(m: re.Match) -> str:
         name = m["name"]
-        body = render(load(results_dir, name), str(results_dir / f"{name}.json"),
+        body = render(load(results_dir, name), _shown(results_dir / f"{name}.json"),
                       m["view"] or "scenarios")
         return f"{m.group(1)}{body}{m.group(6)}"
 

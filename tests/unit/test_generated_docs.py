@@ -93,8 +93,8 @@ def test_a_table_names_its_source_and_its_failures():
              "collisions": 0, "min_separation_m": 0.3}]
     text = results.render(_result(runs))
     assert "| s1 | orca | 0/2 | 3 | -0.012 | - | - / - | 12.3 |" in text
-    assert "`agv-fleet eval paper` · commit 0123456789 · 2030-01-02 · Linux x86_64, 2 CPUs" \
-        in text
+    assert "`agv-fleet eval paper` · Linux x86_64, 2 CPUs" in text
+    assert "0123456789" not in text and "2030" not in text   # those stay in the file
     assert "- **orca** touches in s1 (seed 0: 3 collisions, AGVs overlap 0.012 m); " \
         "stuck (not all arrived) in s1 (seed 1)." in text
     assert "improved" not in text.split("Runs that failed:")[1]
