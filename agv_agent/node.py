@@ -292,12 +292,9 @@ class AgentNode:
                     pub_state.put(self._hello_msg)
             if sense is None:
                 silent = time.monotonic() - last_sense_wall
-                # realtime only: a lockstep world holds its physics until every agent has
-                # answered, so a silence there is the world waiting on others, and a zero
-                # command for the tick already answered replaced the answer when it came
-                # before the world had collected it (a loaded box braked AGVs mid-run)
-                if silent > self.opts.sense_timeout_s and last_tick >= 0 and not braked \
-                        and not self.lockstep:
+                # the brake answers the tick already answered: a lockstep world keeps a tick's
+                # first answer, so a world that only waits on the others ignores it
+                if silent > self.opts.sense_timeout_s and last_tick >= 0 and not braked:
                     pub_cmd.put(protocol.encode("cmd", tick=last_tick, v=0.0, w=0.0))
                     braked = True
                 with self.cond:

@@ -250,13 +250,9 @@ class ObstacleCritic(Critic):
         return self.dist
 
     def brake_preference(self, ctx, cand):
-        """The free way, and among equally short ones the way that gains clearance within a
-        second: braking round a pillar at speed, every sample's first step already crossed
-        the margin, all tied, and the first of them (the sharpest turn) led into the pillar.
-        Sensed AGVs count as well as the map: map clearance alone turned one into another.
-        Turning on the spot, the way out that never comes closer to anything beats the one
-        that grazes by: of a tie the first sample, the way that only just missed a stopped
-        AGV, held an AGV facing where it could not drive (doorway-4-0: a 90 s stand-off)."""
+        """The free way; of equally free ones, the way that gains clearance within a second
+        and never comes closer to the map or a sensed AGV in its first metre (ties otherwise
+        went to the first sample: the sharpest turn, or the way that only just missed)."""
         k = max(1, min(self.gap_steps.shape[1], int(round(1.0 / cand.dt))))
         gain = np.clip(self.gap_steps[:, k - 1] - self.gap_now, -0.5, 0.5)
         return self.dist + 0.1 * gain + 0.1 * np.maximum(self.dip, -0.5)
