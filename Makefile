@@ -1,6 +1,7 @@
 # Two commands on a fresh machine: `make demo` and `make test`. Both bootstrap .venv from nothing,
 # with the exact versions of requirements-dev.lock: requirements.lock (what a fleet host installs,
-# so that every host runs the same Zenoh) plus the test and lint tools, at the same versions.
+# robot or world, so that every host runs the same Zenoh) plus the [tools] extra (viewer,
+# recorder, exports, evaluation, plots) and the test and lint tools, at the same versions.
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -52,8 +53,10 @@ unit: $(STAMP)
 integration: $(STAMP) sysdeps
 	$(BIN)/python -m pytest -q tests/integration
 
+# ruff, and the import contract of pyproject.toml: tools -> world_sim -> agv_agent, never back
 lint: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/lint-imports
 
 # The floors in pyproject.toml are claims: install the lowest version of every direct
 # dependency they allow (and the newest of everything else) and run the unit tests on them,

@@ -1,4 +1,5 @@
-"""A child process ends when the process that started it is gone, however it died.
+"""How a process stops: on SIGINT/SIGTERM (`install_stop_handlers`), and when the process that
+started it is gone, however it died (`Lifeline`, `watch`).
 
 The parent holds the write end of a pipe and each child inherits the read end. Nothing is ever
 written: when the parent exits, even by SIGKILL, the kernel closes its end and the child's read
@@ -26,6 +27,15 @@ class Lifeline:
                 os.close(fd)
             except OSError:
                 pass
+
+
+def install_stop_handlers(stop: threading.Event) -> None:
+    """SIGINT and SIGTERM set `stop`: the process ends its loop and shuts down cleanly."""
+    def handler(signum, frame):
+        stop.set()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
 
 
 def watch(fd: int, grace_s: float = 5.0) -> threading.Thread:

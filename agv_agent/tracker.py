@@ -58,6 +58,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from agv_agent.kinds import TRACKER_KINDS
 from agv_agent.robot import RobotParams
 
 _OSQP_SOLVED = 1         # OSQPInfo.status_val of a solved problem
@@ -87,8 +88,9 @@ class MpcParams:
     warm_start: bool = True                  # start from the shifted previous solution
 
     def __post_init__(self):
-        if self.kind not in ("mpc", "none"):
-            raise ValueError(f"tracker.kind must be 'mpc' or 'none', got {self.kind!r}")
+        if self.kind not in TRACKER_KINDS:
+            raise ValueError(f"tracker.kind must be one of {', '.join(TRACKER_KINDS)}, "
+                             f"got {self.kind!r}")
         if self.horizon < 1:
             raise ValueError(f"tracker.horizon must be >= 1, got {self.horizon}")
         if not 1 <= self.control_horizon <= self.horizon:

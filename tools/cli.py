@@ -9,7 +9,6 @@ import argparse
 import importlib
 import importlib.util
 import json
-import os
 import sys
 import threading
 from pathlib import Path
@@ -95,7 +94,8 @@ def _scenario_or_exit(arg: str, **overrides):
 
 def _add_kind_flags(p: argparse.ArgumentParser) -> None:
     from agv_agent.planner.registry import DEFAULT_PLANNER, choices_text
-    from world_sim.scenario import MAP_KINDS, RADIO_KINDS, TRACKER_KINDS
+    from agv_agent.kinds import MAP_KINDS, TRACKER_KINDS
+    from world_sim.scenario import RADIO_KINDS
 
     p.add_argument("--planner", metavar="NAME",
                    help=f"planner for every AGV: {choices_text()} (a class in your own "
@@ -130,8 +130,9 @@ def cmd_scenarios(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from agv_tools.launcher import (RunOptions, install_stop_handlers, load_hint, print_table,
-                                    run_fleet)
+    from agv_tools.launcher import RunOptions, load_hint, print_table, run_fleet
+
+    from agv_agent.lifeline import install_stop_handlers
 
     scenario = _materialise(args.scenario, args.agents, args.seed, Path(args.out), args.set)
     sc = _scenario_or_exit(scenario, **_overrides(args))
@@ -164,10 +165,9 @@ def _watch_lifeline(args) -> None:
 
 
 def cmd_world(args) -> int:
-    from agv_tools.launcher import install_stop_handlers
-
     from agv_agent.compute_threads import one_compute_thread
     from agv_agent.heap import keep_freed_memory
+    from agv_agent.lifeline import install_stop_handlers
     from agv_agent.transport import config_from_args
     from world_sim.node import WorldOptions, run_world
 
@@ -182,43 +182,6 @@ def cmd_world(args) -> int:
                         require=tuple(args.require), phases=args.phases,
                         profile=args.profile)
     return run_world(sc, config_from_args(args), opts, stop)
-
-
-def cmd_agent(args) -> int:
-    from agv_tools.launcher import install_stop_handlers
-
-    from agv_agent.compute_threads import one_compute_thread
-    from agv_agent.heap import keep_freed_memory
-    from agv_agent.jit_cache import warm
-    from agv_agent.node import AgentOptions, run_agent
-    from agv_agent.protocol import valid_agent_id
-    from agv_agent.transport import config_from_args
-
-    if not valid_agent_id(args.id):
-        print(f"error: --id {args.id!r}: letters, digits, '-' and '_' only", file=sys.stderr)
-        return 2
-    keep_freed_memory()     # no page faults on every cycle's temporaries (agv_agent/heap.py)
-    one_compute_thread()    # no worker-thread wake-ups per call (agv_agent/compute_threads.py)
-    warm()                  # the compiled kernels loaded before the first cycle (jit_cache.py)
-    if args.nice:
-        # before any thread exists, so that zenoh's threads inherit it (Linux nice is per thread)
-        os.nice(args.nice)
-    if args.cpu is not None:
-        # likewise before Zenoh's threads start: they inherit the affinity
-        try:
-            os.sched_setaffinity(0, {args.cpu})
-        except (AttributeError, OSError, ValueError) as exc:
-            print(f"error: --cpu {args.cpu}: {exc} (pinning needs Linux and a CPU this "
-                  "process may use; see `nproc`)", file=sys.stderr)
-            return 2
-    stop = threading.Event()
-    install_stop_handlers(stop)
-    _watch_lifeline(args)
-    opts = AgentOptions(agent_id=args.id, ns=args.ns, config_timeout_s=args.config_timeout,
-                        world_timeout_s=args.world_timeout, start_timeout_s=args.start_timeout,
-                        plan_scores=args.plan_scores,
-                        profile=args.profile)
-    return run_agent(opts, config_from_args(args), stop)
 
 
 def cmd_bench(args) -> int:
@@ -247,6 +210,7 @@ def _optional_module(name: str):
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     """The whole CLI. Plugin and bench modules are imported only when their command is the one
     being run (or for the top-level help), so `agent` and `world` start quickly."""
+    from agv_agent import cli as agent_cli
     from agv_agent.transport import add_zenoh_arguments
 
     words = [w for w in (argv if argv is not None else sys.argv[1:]) if not w.startswith("-")]
@@ -319,30 +283,11 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     add_zenoh_arguments(p)
     p.set_defaults(func=cmd_world)
 
-    p = sub.add_parser("agent", help="run one AGV (gets its config from the world)")
-    p.add_argument("--id", required=True, help="the AGV's id in the scenario")
-    p.add_argument("--config-timeout", type=float, default=60.0,
-                   help="seconds to look for the world at start (default 60)")
-    p.add_argument("--world-timeout", type=float, default=15.0,
-                   help="exit when the world is silent this long (default 15)")
-    p.add_argument("--start-timeout", type=float, default=120.0,
-                   help="after joining, wait this long for the world's first tick while the "
-                        "rest of the fleet joins (default 120)")
-    p.add_argument("--plan-scores", action="store_true",
-                   help="add every sample's per-critic scores to the plan messages")
-    p.add_argument("--profile", metavar="FILE",
-                   help="write a cProfile of the control loop to FILE at exit")
-    p.add_argument("--nice", type=int, default=0, metavar="N",
-                   help="lower this process's CPU priority by N (the launcher uses 5 so that "
-                        "the world and the recorder keep real time next to N agents)")
-    p.add_argument("--cpu", type=int, default=None, metavar="K",
-                   help="run this process on CPU K only (Linux; `run --pin-agents` gives "
-                        "agent k CPU k mod the CPUs)")
-    p.add_argument("--lifeline", type=int, default=None, metavar="FD",
-                   help="stop when this inherited pipe closes (`agv-fleet run` passes one, so "
-                        "that its children end when it does, even killed by SIGKILL)")
-    add_zenoh_arguments(p)
-    p.set_defaults(func=cmd_agent)
+    p = sub.add_parser("agent", help="run one AGV (gets its config from the world); the same "
+                                     "as `agv-agent`", description=agent_cli.__doc__,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    agent_cli.add_arguments(p)
+    p.set_defaults(func=agent_cli.run)
 
     p = sub.add_parser("bench", help="benchmarks that print one JSON object")
     bsub = p.add_subparsers(dest="bench", required=True, metavar="NAME")

@@ -32,6 +32,8 @@ from pathlib import Path
 import tomli_w
 from tqdm import tqdm
 
+from agv_agent.kinds import MAP_KINDS
+
 PAPER = ["paper-random", "paper-corridor", "paper-crossroad", "corridor-single-lane",
          "crossroad-single-lane"]
 SUITES = ("paper", "tracker", "random", "dropout", "warehouse", "crossings")
@@ -69,7 +71,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--agents", default="4-8",
                         help="random: AGVs per scenario (4-8); warehouse: fleet sizes (a-b)")
     parser.add_argument("--seed", type=int, default=0, help="random/dropout: suite seed")
-    parser.add_argument("--map", dest="map_kind", choices=("camera", "prior"), default=None,
+    parser.add_argument("--map", dest="map_kind", choices=MAP_KINDS, default=None,
                         help="map for every run (default: the scenario's, camera)")
     parser.add_argument("--jobs", type=int, default=None,
                         help="runs at once (default: cores / 2, at least 1)")

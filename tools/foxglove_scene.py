@@ -36,7 +36,7 @@ from scipy.spatial.transform import Rotation
 from agv_agent import map_codec, protocol
 from agv_agent.depth_codec import decode_depth
 from agv_agent.mapping.pinhole import camera_rotation
-from world_sim.geometry import Box, Cylinder
+from agv_agent.obstacles import Box, Cylinder
 from world_sim.scenario import obstacles_from_tables
 
 WORLD = "world"

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -90,6 +89,11 @@ def _child_argv(*words: str) -> list[str]:
     return [sys.executable, "-m", "agv_tools.cli", *words]
 
 
+def agent_argv(*words: str) -> list[str]:
+    """An agent's command line: the robot's own entry point, as on a robot (no toolkit)."""
+    return [sys.executable, "-m", "agv_agent", *words]
+
+
 class Fleet:
     """The processes of one run."""
 
@@ -138,7 +142,7 @@ class Fleet:
             self.start_agent(a.id)
 
     def start_agent(self, agent_id: str) -> None:
-        argv = _child_argv("agent", "--id", agent_id, "--ns", self.opts.ns,
+        argv = agent_argv("--id", agent_id, "--ns", self.opts.ns,
                            "--connect", self.endpoint, "--listen", "tcp/127.0.0.1:0",
                            "--start-timeout", str(self.opts.start_timeout_s))
         if self.opts.plan_scores:
@@ -448,9 +452,3 @@ def print_table(summary: dict, out: Path, stream=sys.stdout) -> None:
     print(f"files: {files}", file=stream)
 
 
-def install_stop_handlers(stop: threading.Event) -> None:
-    def handler(signum, frame):
-        stop.set()
-
-    signal.signal(signal.SIGINT, handler)
-    signal.signal(signal.SIGTERM, handler)

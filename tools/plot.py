@@ -7,7 +7,7 @@ import matplotlib
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon, Rectangle
 
-from world_sim.geometry import Box, Cylinder
+from agv_agent.obstacles import Box, Cylinder
 
 MODE_STYLE = {"yielding": ("s", "orange"), "retreating": ("v", "purple")}
 

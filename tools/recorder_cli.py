@@ -60,7 +60,7 @@ def main(args) -> int:
         print("error: give OUT.mcap (or --recover IN OUT)", file=sys.stderr)
         return 2
     import zenoh
-    from agv_tools.launcher import install_stop_handlers
+    from agv_agent.lifeline import install_stop_handlers
 
     keys = Keys(args.ns)
     stop = threading.Event()

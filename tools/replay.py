@@ -96,7 +96,7 @@ def _wait_for_tokens(session, keys: Keys, names: list[str], timeout: float) -> s
 
 def main(args) -> int:
     import zenoh
-    from agv_tools.launcher import install_stop_handlers
+    from agv_agent.lifeline import install_stop_handlers
 
     path = Path(args.input)
     if not path.exists():

@@ -34,7 +34,7 @@ def router_config(args):
 
 def main(args) -> int:
     import zenoh
-    from agv_tools.launcher import install_stop_handlers
+    from agv_agent.lifeline import install_stop_handlers
 
     stop = threading.Event()
     install_stop_handlers(stop)

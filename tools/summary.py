@@ -14,7 +14,8 @@ import numpy as np
 
 from agv_agent import latency
 from agv_agent.robot import RobotParams
-from world_sim.geometry import Bounds, obstacle_gap
+from agv_agent.obstacles import Bounds
+from world_sim.geometry import obstacle_gap
 from world_sim.lower_bound import LowerBound
 from world_sim.scenario import obstacles_from_tables
 

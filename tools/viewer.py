@@ -39,7 +39,7 @@ from agv_agent import map_codec, protocol
 from agv_agent.depth_codec import decode_depth
 from agv_agent.planner.multi_agv import ReachRegion
 from agv_agent.planner.types import NeighbourState
-from world_sim.geometry import Box, Cylinder
+from agv_agent.obstacles import Box, Cylinder
 from world_sim.scenario import obstacles_from_tables
 
 APP_ID = "agv-fleet"

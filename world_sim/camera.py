@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from agv_agent.mapping.pinhole import camera_rotation, make_intrinsics, pixel_rays
-from world_sim.geometry import Bounds, Box, Cylinder
+from agv_agent.obstacles import Bounds, Box, Cylinder
 
 
 @dataclass(frozen=True)

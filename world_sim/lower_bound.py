@@ -22,7 +22,7 @@ import shapely
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from world_sim.geometry import Bounds, Box, Cylinder
+from agv_agent.obstacles import Bounds, Box, Cylinder
 
 ARC_SEGMENTS = 4       # shapely quad_segs: segments per quarter circle of a grown obstacle
                        #   (a pillar of 0.7 m grown radius loses <= 1.4 cm of its radius)

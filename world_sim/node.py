@@ -26,9 +26,10 @@ from dataclasses import dataclass, field
 import zenoh
 
 from agv_agent import protocol, versions
+from agv_agent.obstacles import obstacle_table
 from agv_agent.protocol import DropCounter, Keys
 from agv_agent.transport import direct
-from world_sim.scenario import FaultSpec, Scenario, agent_config, obstacle_table
+from world_sim.scenario import FaultSpec, Scenario, agent_config
 from world_sim.sim import Event, WorldSim, fault_detail
 
 

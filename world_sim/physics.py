@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agv_agent.robot import RobotParams
-from world_sim.geometry import Bounds
+from agv_agent.obstacles import Bounds
 
 
 @dataclass

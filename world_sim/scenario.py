@@ -16,14 +16,13 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from agv_agent.kinds import DEFAULT_KINDS, MAP_KINDS, TRACKER_KINDS
+from agv_agent.obstacles import Bounds, Box, Cylinder, obstacle_table
 from agv_agent.params import ParamError, from_table, to_table
-from agv_agent.planner.registry import DEFAULT_PLANNER, PlannerConfigError, check_planner
+from agv_agent.planner.registry import PlannerConfigError, check_planner
 from agv_agent.protocol import FAULT_KINDS, valid_agent_id
 from agv_agent.robot import RobotParams
-from world_sim.geometry import Bounds, Box, Cylinder
 
-TRACKER_KINDS = ("mpc", "none")
-MAP_KINDS = ("camera", "prior")
 RADIO_KINDS = ("sim", "real")
 
 # section -> (module, class) of the parameter dataclass whose fields are that section's keys.
@@ -38,7 +37,6 @@ SECTIONS = {
 # Each of these sections also takes a `kind` key that selects the implementation; the
 # planner's are the registry's names (agv_agent.planner.registry) or a `module:Class`.
 SECTION_KINDS = {"planner": None, "tracker": TRACKER_KINDS, "mapping": MAP_KINDS}
-DEFAULT_KINDS = {"planner": DEFAULT_PLANNER, "tracker": "mpc", "mapping": "camera"}
 
 
 class ScenarioError(ValueError):
@@ -473,15 +471,9 @@ def agent_config(sc: Scenario, agent_id: str) -> dict:
     }
 
 
-def obstacle_table(o) -> dict:
-    if isinstance(o, Cylinder):
-        return {"type": "cylinder", "center": list(o.center), "radius": o.radius,
-                "height": o.height}
-    return {"type": "box", "center": list(o.center), "size": list(o.size), "yaw": o.yaw,
-            "height": o.height}
-
-
 def obstacles_from_tables(tables) -> list:
+    """The shapes of obstacle tables of unknown origin (a log's `start` event), each checked
+    as a scenario's [[obstacles]] entry is."""
     return [_obstacle("<config>", f"obstacles[{i}]", t) for i, t in enumerate(tables)]
 
 

@@ -13,45 +13,14 @@ import math
 
 import numpy as np
 
-from dataclasses import dataclass
-
 from agv_agent.mapping.grid import DistanceField
+from agv_agent.obstacles import Bounds, obstacle_from_table
 
 PRIOR_RESOLUTION = 0.05     # m
 # How much nearer than the interpolated field an obstacle can be: for the distance to a point
 # or a circle of radius R interpolation errs by at most res^2 / (8 R); R is at least a robot
 # radius where it matters, and 0.1 of a cell bounds that with room to spare.
 PRIOR_FIELD_ERROR = 0.1
-
-
-@dataclass(frozen=True)
-class Bounds:
-    """The floor's edges; outside them is solid."""
-
-    xmin: float
-    ymin: float
-    xmax: float
-    ymax: float
-
-    def gap(self, x, y, r):
-        """Surface gap from discs (x, y, r) to the walls."""
-        x, y = np.asarray(x), np.asarray(y)
-        return np.minimum.reduce([x - self.xmin, self.xmax - x, y - self.ymin, self.ymax - y]) - r
-
-
-def surface_distance(table: dict, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Distance from points to one obstacle's surface (0 inside)."""
-    if table["type"] == "cylinder":
-        cx, cy = table["center"]
-        return np.maximum(np.hypot(x - cx, y - cy) - table["radius"], 0.0)
-    cx, cy = table["center"]
-    yaw = float(table.get("yaw", 0.0))
-    c, s = math.cos(yaw), math.sin(yaw)
-    lx = c * (x - cx) + s * (y - cy)
-    ly = -s * (x - cx) + c * (y - cy)
-    qx = np.abs(lx) - 0.5 * table["size"][0]
-    qy = np.abs(ly) - 0.5 * table["size"][1]
-    return np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
 
 
 def prior_field(bounds, obstacles, resolution: float = PRIOR_RESOLUTION) -> DistanceField:
@@ -64,7 +33,7 @@ def prior_field(bounds, obstacles, resolution: float = PRIOR_RESOLUTION) -> Dist
     gx, gy = np.meshgrid(xs, ys)
     d = np.maximum(b.gap(gx, gy, 0.0), 0.0)
     for table in obstacles:
-        np.minimum(d, surface_distance(table, gx, gy), out=d)
+        np.minimum(d, np.maximum(obstacle_from_table(table).gap(gx, gy, 0.0), 0.0), out=d)
     field = DistanceField((b.xmin, b.ymin), resolution, d.astype(np.float32), d <= 0.0)
     field.error = PRIOR_FIELD_ERROR * resolution
     return field

@@ -63,7 +63,11 @@ class OrcaPlanner:
     kind = "orca"
 
     def __init__(self, params: PlannerParams, robot: RobotParams, floor):
-        import pyrvo  # only agents that run ORCA load it
+        try:
+            import pyrvo  # only agents that run ORCA load it
+        except ModuleNotFoundError as exc:
+            raise ModuleNotFoundError("the orca planner needs pyrvo, in the [orca] extra: pip "
+                                      "install 'agv-fleet[orca]'", name=exc.name) from exc
 
         self._rvo = pyrvo
         self.p = params

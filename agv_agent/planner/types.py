@@ -6,11 +6,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agv_agent.mapping.grid import DistanceField
+from agv_agent.protocol import MODES
 
-# Modes an AGV reports in its state message (DESIGN §3, issue 3).
-DRIVING, YIELDING, RETREATING, ARRIVED, STOPPED = (
-    "driving", "yielding", "retreating", "arrived", "stopped")
-MODES = (DRIVING, YIELDING, RETREATING, ARRIVED, STOPPED)
+# the modes a plan may have: the `mode` an AGV reports in its state message (agv_agent.protocol)
+DRIVING, YIELDING, RETREATING, ARRIVED, STOPPED = MODES
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,8 @@ from agv_agent.planner import PlannerParams, make_planner
 from agv_agent.planner import types as T
 from agv_agent.planner.registry import FloorPlan
 from agv_agent.robot import RobotParams, unicycle_step
-from world_sim.geometry import Bounds, Box, Cylinder, obstacle_gap, rasterize
+from agv_agent.obstacles import Bounds, Box, Cylinder
+from world_sim.geometry import obstacle_gap, rasterize
 from world_sim.scenario import obstacle_table
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from world_sim.camera import CameraParams, DepthCamera, intrinsics, render_depth
-from world_sim.geometry import Bounds, Box, Cylinder
+from agv_agent.obstacles import Bounds, Box, Cylinder
 
 BIG = Bounds(-50.0, -50.0, 50.0, 50.0)
 

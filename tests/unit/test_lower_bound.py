@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from world_sim.geometry import Bounds, Box, Cylinder
+from agv_agent.obstacles import Bounds, Box, Cylinder
 from world_sim.lower_bound import LowerBound
 
 OPEN = Bounds(-5.0, -5.0, 10.0, 5.0)

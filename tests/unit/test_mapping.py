@@ -12,7 +12,8 @@ from agv_agent.mapping.grid import DistanceField
 from agv_agent.mapping.occupancy3d import MapChange, OccupancyMap3D, logodds
 from agv_agent.mapping.pinhole import backproject, camera_rotation
 from world_sim.camera import CameraParams, DepthCamera, intrinsics
-from world_sim.geometry import Bounds, Cylinder, obstacle_gap
+from agv_agent.obstacles import Bounds, Cylinder
+from world_sim.geometry import obstacle_gap
 
 BOUNDS = Bounds(-2.0, -2.0, 6.0, 6.0)
 EMPTY = np.zeros((0, 3))

@@ -5,7 +5,7 @@ import pytest
 from agv_agent.mapping.occupancy3d import OccupancyMap3D
 from agv_agent.mapping.pinhole import backproject
 from world_sim.camera import CameraParams, DepthCamera
-from world_sim.geometry import Bounds, Box, Cylinder
+from agv_agent.obstacles import Bounds, Box, Cylinder
 
 octomap = pytest.importorskip("octomap")
 

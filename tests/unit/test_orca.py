@@ -18,7 +18,7 @@ from agv_agent.planner.polygons import (
 )
 from agv_agent.planner.registry import FloorPlan
 from agv_agent.robot import RobotParams
-from world_sim.geometry import Bounds, Box, Cylinder
+from agv_agent.obstacles import Bounds, Box, Cylinder
 
 ROBOT = RobotParams()
 

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from agv_agent.robot import RobotParams, rollout, unicycle_step
-from world_sim.geometry import Bounds, Box, Cylinder, rasterize
+from agv_agent.obstacles import Bounds, Box, Cylinder
+from world_sim.geometry import rasterize
 from world_sim.physics import Body, contacts, step_body
 
 NOISELESS = RobotParams(motion_noise=0.0)

@@ -15,7 +15,8 @@ from agv_agent.planner.multi_agv import HideCritic, ReachRegion, hide_value
 from agv_agent.planner.priority import PriorityRules, goes_first
 from agv_agent.planner.window import admissible, dynamic_window, sample_grid
 from agv_agent.robot import RobotParams, rollout, unicycle_step
-from world_sim.geometry import Bounds, Box, Cylinder, rasterize
+from agv_agent.obstacles import Bounds, Box, Cylinder
+from world_sim.geometry import rasterize
 
 ROBOT = RobotParams()
 

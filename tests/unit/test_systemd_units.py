@@ -1,5 +1,6 @@
 """The systemd units of deploy/systemd are valid (systemd-analyze verify, warnings included),
-and the agent's gives numba the writable cache it needs as a dynamic user."""
+the agent's gives numba the writable cache it needs as a dynamic user, and the program each
+runs is in the shared environment file."""
 import shutil
 import subprocess
 from pathlib import Path
@@ -34,7 +35,14 @@ def test_the_agent_unit_gives_numba_a_writable_cache():
     assert s["DynamicUser"] == ["yes"]
     assert s["CacheDirectory"] == ["agv-fleet/%i"]       # one per AGV: per-instance users
     assert "NUMBA_CACHE_DIR=%C/agv-fleet/%i" in s["Environment"]   # %C: /var/cache
-    assert '"$AGV_BIN" agent --id "%i"' in s["ExecStart"][0]
+    assert '"$AGV_AGENT_BIN" --id "%i"' in s["ExecStart"][0]     # the robot's own entry point
+
+
+def test_the_environment_file_names_the_agents_own_entry_point():
+    env = dict(line.split("=", 1) for line in (UNITS / "agv-fleet.env").read_text().splitlines()
+               if "=" in line and not line.startswith("#"))
+    assert env["AGV_AGENT_BIN"].endswith("/bin/agv-agent")
+    assert env["AGV_BIN"].endswith("/bin/agv-fleet")
 
 
 def test_every_unit_reads_the_shared_environment_file():

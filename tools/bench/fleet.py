@@ -38,13 +38,15 @@ import numpy as np
 import tomli_w
 from agv_tools.bench.host import JitterMeter, StealMeter
 
+from agv_agent.kinds import MAP_KINDS
+
 
 def add_arguments(parser) -> None:
     parser.add_argument("--agents", default="4,8,16,32", help="fleet sizes (default 4,8,16,32)")
     parser.add_argument("--realtime", action="store_true", help="wall clock (the targets' mode)")
     parser.add_argument("--seconds", type=float, default=20.0,
                         help="sim seconds per fleet size (default 20)")
-    parser.add_argument("--map", dest="map_kind", choices=("camera", "prior"), default=None,
+    parser.add_argument("--map", dest="map_kind", choices=MAP_KINDS, default=None,
                         help="default: camera (the scenario default)")
     parser.add_argument("--record", action="store_true", help="also record fleet.mcap")
     parser.add_argument("--out", metavar="DIR", default=None,

@@ -8,11 +8,12 @@ from pathlib import Path
 
 def add_arguments(parser) -> None:
     parser.add_argument("--scenario", default="paper-random", help="default: paper-random")
+    from agv_agent.kinds import MAP_KINDS, TRACKER_KINDS
     from agv_agent.planner.registry import choices_text
 
     parser.add_argument("--planner", default=None, metavar="NAME", help=choices_text())
-    parser.add_argument("--map", dest="map_kind", default=None, choices=("camera", "prior"))
-    parser.add_argument("--tracker", default=None, choices=("mpc", "none"))
+    parser.add_argument("--map", dest="map_kind", default=None, choices=MAP_KINDS)
+    parser.add_argument("--tracker", default=None, choices=TRACKER_KINDS)
     parser.add_argument("--repeats", type=int, default=3, help="runs; the median is reported")
     parser.add_argument("--record", action="store_true", help="also write fleet.mcap")
 

@@ -18,7 +18,8 @@ from agv_agent.mapping.grid import DistanceField
 from agv_agent.planner import PlannerParams
 from agv_agent.planner.navigation import NavigationFunction
 from agv_agent.robot import RobotParams
-from world_sim.geometry import Bounds, rasterize
+from agv_agent.obstacles import Bounds
+from world_sim.geometry import rasterize
 from world_sim.scenario import obstacles_from_tables
 from world_sim.warehouse import warehouse
 

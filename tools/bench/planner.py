@@ -16,7 +16,8 @@ from agv_agent.planner import types as T
 from agv_agent.planner.registry import FloorPlan
 from agv_agent.planner.window import dynamic_window
 from agv_agent.robot import RobotParams
-from world_sim.geometry import Bounds, Cylinder, rasterize
+from agv_agent.obstacles import Bounds, Cylinder
+from world_sim.geometry import rasterize
 
 PILLARS = [(0, 2), (2, 4), (2, 5), (4, 2), (5, 4), (5, 6), (5, 9), (7, 9), (8, 8), (8, 9)]
 
