@@ -1,11 +1,12 @@
 """The ORCA planner: its (v, w) rule, its obstacle polygons, its staleness rules, and two AGVs
-meeting head-on and crossing on the prior map (the lockstep planner harness)."""
+meeting head-on and crossing on the prior map (lockstep runs of the world's core)."""
 import math
 
 import numpy as np
-import planner_harness as H
 import pytest
+from lockstep_runs import arrival_times, cylinder, lockstep_run, min_clearance, scenario
 
+from agv_agent.mapping.grid import DistanceField
 from agv_agent.planner import PlannerParams, make_planner
 from agv_agent.planner import types as T
 from agv_agent.planner.holonomic import speed_within, track, unicycle_command
@@ -18,7 +19,7 @@ from agv_agent.planner.polygons import (
 )
 from agv_agent.planner.registry import FloorPlan
 from agv_agent.robot import RobotParams
-from agv_agent.obstacles import Bounds, Box, Cylinder
+from agv_agent.obstacles import Box
 
 ROBOT = RobotParams()
 
@@ -137,7 +138,7 @@ def test_stale_neighbours_are_moved_on_then_grown_as_the_dwa_treats_them():
     x, y, vx, vy, r = neighbour_estimate(old, stale_after_s=0.5, v_max=0.8)
     assert (x, vx, vy) == pytest.approx((0.25, 0.0, 0.0)) and r == pytest.approx(0.2 + 0.8)
     # past stale_forget_s the state counts for nothing: the plan is the one without it
-    field = H.build_field(H.Scenario("open", Bounds(-1, -2, 6, 2), [], []))
+    field = DistanceField.from_occupancy(np.zeros((80, 140), bool), (-1.0, -2.0), 0.05)
     ghost = T.NeighbourState("b", (1.0, 0.0, math.pi), 0.0, 0.0, (0, 0, 0, 0), 0.2, 1,
                              T.DRIVING, (0.0, 0.0), age_s=3.5)
     plans = []
@@ -150,38 +151,38 @@ def test_stale_neighbours_are_moved_on_then_grown_as_the_dwa_treats_them():
     assert (plans[0].v, plans[0].w) == (plans[1].v, plans[1].w)
 
 
-def _two_agvs(start_a, goal_a, start_b, goal_b, obstacles=(), bounds=Bounds(-1, -1, 11, 11)):
-    return H.Scenario("two", bounds, list(obstacles), [
-        H.AgentSpec("agv1", start_a, goal_a, 2), H.AgentSpec("agv2", start_b, goal_b, 1)],
-        duration=60.0)
+def _two_agvs(start_a, goal_a, start_b, goal_b, obstacles=(), **tables) -> dict:
+    return scenario("two", obstacles, [(start_a, goal_a, 2), (start_b, goal_b, 1)], **tables)
 
 
 def test_orca_passes_head_on_without_touching_on_the_prior_map():
     # face to face on one line between two pillars' rows: each must give way sideways
-    r = H.simulate(_two_agvs((1.0, 5.0), (9.0, 5.0), (9.0, 5.0), (1.0, 5.0),
-                             [Cylinder((5.0, 6.6), 0.5), Cylinder((5.0, 3.4), 0.5)]), "orca")
-    assert r.success, r
-    assert r.min_separation > 0.05 and r.min_obstacle_clearance > 0.0
-    assert max(r.reached.values()) < 20.0           # 8 m at 0.8 m/s plus the detour
+    s = lockstep_run(_two_agvs((1.0, 5.0), (9.0, 5.0), (9.0, 5.0), (1.0, 5.0),
+                               [cylinder(5.0, 6.6, 0.5), cylinder(5.0, 3.4, 0.5)]), "orca")
+    assert s["success"], s
+    assert s["min_separation_m"] > 0.05 and min_clearance(s) > 0.0
+    assert max(arrival_times(s).values()) < 20.0     # 8 m at 0.8 m/s plus the detour
     # and through the paper's corridor of pillars
-    r = H.simulate(H.paper_corridor(), "orca")
-    assert r.success and r.min_separation > 0.05, r
+    s = lockstep_run("paper-corridor", "orca")
+    assert s["success"] and s["min_separation_m"] > 0.05, s
 
 
 def test_orca_crosses_without_touching_on_the_prior_map():
     # perpendicular paths through one point, agv1 half a metre later there
-    r = H.simulate(_two_agvs((0.5, 5.0), (9.0, 5.0), (5.0, 1.0), (5.0, 9.0)), "orca")
-    assert r.success and r.min_separation > 0.05, r
-    assert max(r.reached.values()) < 14.0
-    r = H.simulate(H.paper_crossroad(), "orca")
-    assert r.success and r.min_separation > 0.05 and r.min_obstacle_clearance > 0.0, r
+    s = lockstep_run(_two_agvs((0.5, 5.0), (9.0, 5.0), (5.0, 1.0), (5.0, 9.0)), "orca")
+    assert s["success"] and s["min_separation_m"] > 0.05, s
+    assert max(arrival_times(s).values()) < 14.0
+    s = lockstep_run("paper-crossroad", "orca")
+    assert s["success"] and s["min_separation_m"] > 0.05 and min_clearance(s) > 0.0, s
 
 
 def test_a_mirror_symmetric_crossing_stalls_orca_side_by_side_without_touching():
     """ORCA's known failure, named in docs/planner-plugins.md: arriving at a crossing at the
     same instant on mirror-image paths, both AGVs turn the same way off their lines and come
-    to rest side by side, each one's half-plane holding the other (no noise in the harness
-    to break the symmetry). They keep their gap all the while."""
-    r = H.simulate(_two_agvs((1.0, 5.0), (9.0, 5.0), (5.0, 1.0), (5.0, 9.0)), "orca")
-    assert not r.collisions and r.min_separation > 0.05
-    assert r.reached == {"agv1": None, "agv2": None}
+    to rest side by side, each one's half-plane holding the other. They keep their gap all
+    the while. Without wheel slip and localisation noise, which can break the symmetry."""
+    s = lockstep_run(_two_agvs((1.0, 5.0), (9.0, 5.0), (5.0, 1.0), (5.0, 9.0),
+                               robot={"motion_noise": 0.0}, localisation={"rate_hz": 0.0}),
+                     "orca")
+    assert not s["collisions"] and s["min_separation_m"] > 0.05
+    assert arrival_times(s) == {"agv1": None, "agv2": None}

@@ -5,10 +5,10 @@ import sys
 import textwrap
 
 import numpy as np
-import planner_harness as H
 import pytest
 
 from agv_agent.brain import AgentBrain
+from agv_agent.mapping.grid import DistanceField
 from agv_agent.planner import PlannerParams, make_planner, registry
 from agv_agent.planner import types as T
 from agv_agent.planner.dwa_critics import CRITICS
@@ -55,7 +55,7 @@ BASE_TOML = textwrap.dedent('''
 ''')
 
 
-EMPTY = H.build_field(H.Scenario("empty", H.Bounds(-5, -5, 15, 15), [], []))
+EMPTY = DistanceField.from_occupancy(np.zeros((400, 400), bool), (-5.0, -5.0), 0.05)
 
 
 @pytest.fixture
