@@ -83,7 +83,6 @@ class AgentBrain:
             self.tracker = MpcTracker(from_table(MpcParams, sections["tracker"], "tracker"),
                                       self.robot, self.dt)
         self.odometry = Odometry(self.robot, np.array(a["start"], dtype=float), dt=self.dt)
-        self.fix_weight = 0.3
         self.bounds = Bounds(*world["bounds"])
         self.mapper = None
         if self.kinds["mapping"] == "camera":
@@ -118,7 +117,7 @@ class AgentBrain:
         self.last_tick = sense["tick"]
         self.odometry.update(*sense["enc"], dt=self.step_ticks * self.dt)
         if "fix" in sense:
-            self.odometry.fuse(np.array(sense["fix"]), self.fix_weight)
+            self.odometry.fuse(np.array(sense["fix"]), self.robot.fix_weight)
         pose = np.asarray(self.odometry.pose, dtype=float)
         v_now, w_now = self.odometry.velocity
         if self.prev_ref is not None:

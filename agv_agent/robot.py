@@ -28,6 +28,7 @@ class RobotParams:
     brake_w: float = 3.0             # omega_b' in eq 11 [rad/s^2]
     goal_tolerance: float = 0.15     # arrived when the centre is this close to the goal [m]
     motion_noise: float = 0.01       # std of wheel-speed noise as a fraction of speed (eq 1, xi)
+    fix_weight: float = 0.3          # how far the odometry pose moves toward each localisation fix
 
     def validate(self) -> None:
         positive = ("radius", "height", "wheel_radius", "wheel_base", "v_max", "w_max", "acc_v",
@@ -41,6 +42,8 @@ class RobotParams:
             raise ValueError("need v_min <= 0 <= v_max")
         if self.motion_noise < 0:
             raise ValueError("motion_noise must be >= 0")
+        if not 0 <= self.fix_weight <= 1:
+            raise ValueError(f"fix_weight must be in [0, 1], got {self.fix_weight}")
 
     def wheel_speeds(self, v: float, w: float) -> tuple[float, float]:
         """Body twist -> (left, right) wheel rim speeds (inverse of eq 3 and 5)."""

@@ -19,10 +19,10 @@ BENCHES = {  # name -> module under agv_tools.bench
 }
 # commands whose module provides add_arguments(parser) and main(args) -> int
 PLUGIN_COMMANDS = {
-    "record": ("recorder_cli", "record fleet traffic to an MCAP file"),
+    "record": ("record_cli", "record fleet traffic to an MCAP file"),
     "replay": ("replay", "re-publish a recorded MCAP log onto Zenoh"),
     "view": ("viewer", "convert an MCAP log to a rerun recording (.rrd)"),
-    "summarize": ("summarize", "recompute summary.json from an MCAP log"),
+    "summarize": ("summarize_cli", "recompute summary.json from an MCAP log"),
     "trace": ("trace", "re-run one AGV's brain on its recorded inputs: why it did what it did"),
     "export": ("export", "export an MCAP log for Foxglove (JSON or well-known schemas) or ROS 2"),
     "export-map": ("map_export", "write an AGV's recorded 2D map as map_server PGM + YAML"),

@@ -131,7 +131,7 @@ class LiveFoxglove:
 def export(src: Path, dst: Path, ns: str = protocol.DEFAULT_NS,
            params: SceneParams | None = None) -> dict:
     """A recorded log -> an MCAP of Foxglove's well-known schemas; returns what it wrote."""
-    from agv_tools.recorder import McapLog, agents_in
+    from agv_tools.mcap_log import McapLog, agents_in
 
     log = McapLog(src)
     sink = FoxgloveSink(agents_in(log, ns), mcap_path=dst, ns=ns, params=params)

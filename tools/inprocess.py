@@ -14,7 +14,7 @@ from __future__ import annotations
 from agv_agent import protocol
 from agv_agent.brain import AgentBrain
 from agv_agent.link import LinkLayer
-from agv_tools.summary import SummaryBuilder
+from agv_tools.summary_builder import SummaryBuilder
 from world_sim.node import start_detail
 from world_sim.scenario import Scenario, agent_config
 from world_sim.sim import Event, WorldSim

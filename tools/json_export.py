@@ -13,7 +13,7 @@ import json
 import math
 from pathlib import Path
 
-from agv_tools.recorder import McapLog, McapWriter, RecorderParams
+from agv_tools.mcap_log import McapLog, McapWriter, RecorderParams
 
 from agv_agent import protocol
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import zenoh
-from agv_tools.summary import SummaryBuilder
+from agv_tools.summary_builder import SummaryBuilder
 
 from agv_agent import protocol
 from agv_agent.lifeline import Lifeline
@@ -245,7 +245,7 @@ def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[in
             print(f"foxglove: ws://127.0.0.1:{foxglove.sink.port} (layout: "
                   f"{opts.out / 'foxglove-layout.json'})", file=sys.stderr)
     if opts.record:
-        from agv_tools.recorder import McapRecorder
+        from agv_tools.mcap_log import McapRecorder
 
         watch.recorder = McapRecorder(opts.out / "fleet.mcap", ns=opts.ns)
     live_view = None

@@ -73,7 +73,7 @@ def log_path(arg: str) -> Path:
 
 def read_maps(path: Path, ns: str = protocol.DEFAULT_NS) -> tuple[dict, bool]:
     """agent -> its maps in log order, and whether the log was truncated."""
-    from agv_tools.recorder import McapLog
+    from agv_tools.mcap_log import McapLog
 
     log = McapLog(path)
     maps: dict[str, list] = {}

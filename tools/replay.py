@@ -21,7 +21,7 @@ import time
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
-from agv_tools.recorder import LogMessage, McapLog
+from agv_tools.mcap_log import LogMessage, McapLog
 
 from agv_agent.protocol import Keys
 from agv_agent.transport import add_zenoh_arguments, config_from_args

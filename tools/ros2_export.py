@@ -17,7 +17,7 @@ from agv_agent import protocol
 
 
 def export(src: Path, dst: Path, ns: str = protocol.DEFAULT_NS) -> dict:
-    from agv_tools.recorder import McapLog
+    from agv_tools.mcap_log import McapLog
     from rosbags.rosbag2 import Writer
     from rosbags.rosbag2.enums import StoragePlugin
     from rosbags.typesys import Stores, get_typestore

@@ -27,7 +27,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-from agv_tools.recorder import McapLog
+from agv_tools.mcap_log import McapLog
 
 from agv_agent.brain import AgentBrain
 from agv_agent.link import LinkLayer

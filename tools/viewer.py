@@ -356,7 +356,7 @@ def convert(src: Path, dst: Path, ns: str = protocol.DEFAULT_NS,
             params: ViewerParams | None = None, t_from: float | None = None,
             t_to: float | None = None) -> dict:
     """An MCAP log to an .rrd file; returns counts."""
-    from agv_tools.recorder import McapLog, agents_in
+    from agv_tools.mcap_log import McapLog, agents_in
 
     log = McapLog(src)
     rec = rr.RecordingStream(APP_ID)
@@ -381,7 +381,7 @@ def render_snapshot(src: Path, png: Path, at: float | None = None,
     """The viewer's picture without the viewer: a matplotlib PNG of the same entities at sim
     time `at` (default: the middle of the run) - map, trails, poses with headings, DWA and MPC
     paths, V_d regions, radio links, collisions - beside the v, omega and separation plots."""
-    from agv_tools.recorder import McapLog
+    from agv_tools.mcap_log import McapLog
     from matplotlib.figure import Figure
     from matplotlib.patches import Circle, Polygon
 

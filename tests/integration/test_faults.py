@@ -10,7 +10,7 @@ import math
 from collections import defaultdict
 
 import pytest
-from agv_tools.recorder import McapLog
+from agv_tools.mcap_log import McapLog
 from fleet import run, running_fleet
 
 from agv_agent.link import LinkLayer, lost

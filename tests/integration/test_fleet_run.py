@@ -5,8 +5,8 @@ import subprocess
 import time
 
 import pytest
-from agv_tools.recorder import McapLog
-from agv_tools.summary import without_timing
+from agv_tools.mcap_log import McapLog
+from agv_tools.summary_builder import without_timing
 from fleet import alive, children_of, cli, run, run_fleet
 
 pytestmark = pytest.mark.integration

@@ -18,7 +18,7 @@ import zenoh
 from agv_tools.foxglove_scene import depth_preview, topics
 from agv_tools.launcher import free_port
 from agv_tools.map_export import cells_from_pgm
-from agv_tools.recorder import McapLog
+from agv_tools.mcap_log import McapLog
 from fleet import cli, run, run_fleet, running_fleet
 from interop_readers import decode_foxglove, read_foxglove, with_mcap_ros2, with_rosbags
 

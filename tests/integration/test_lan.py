@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from agv_tools.recorder import McapLog
+from agv_tools.mcap_log import McapLog
 
 pytestmark = pytest.mark.integration
 

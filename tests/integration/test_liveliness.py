@@ -7,8 +7,8 @@ from collections import defaultdict
 from pathlib import Path
 
 import pytest
-from agv_tools.recorder import McapLog
-from agv_tools.summary import without_timing
+from agv_tools.mcap_log import McapLog
+from agv_tools.summary_builder import without_timing
 from fleet import bus_session, run, running_fleet
 
 pytestmark = pytest.mark.integration

@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 import zenoh
 from agv_tools.launcher import free_port
-from agv_tools.recorder import McapLog
-from agv_tools.summary import without_timing
+from agv_tools.mcap_log import McapLog
+from agv_tools.summary_builder import without_timing
 from fleet import bus_session, cli, processes, run, run_fleet
 
 from agv_agent import protocol

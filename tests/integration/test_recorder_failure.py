@@ -6,7 +6,7 @@ import threading
 
 import pytest
 from agv_tools.launcher import EXIT_INTERNAL, RunOptions, run_fleet
-from agv_tools.recorder import McapLog
+from agv_tools.mcap_log import McapLog
 from full_disk import full_disk_open
 
 from agv_agent import protocol
@@ -33,9 +33,9 @@ goal = [0.0, -0.5]
 
 def test_a_full_disk_during_a_run_is_reported_and_the_partial_log_reads(tmp_path, monkeypatch,
                                                                         capsys):
-    import agv_tools.recorder
+    import agv_tools.mcap_log
 
-    monkeypatch.setattr(agv_tools.recorder, "open", full_disk_open(after_flushes=1), raising=False)
+    monkeypatch.setattr(agv_tools.mcap_log, "open", full_disk_open(after_flushes=1), raising=False)
     path = tmp_path / "short.toml"
     path.write_text(SHORT)
     out = tmp_path / "out"

@@ -4,7 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from agv_tools.recorder import McapRecorder, RecorderParams
+from agv_tools.mcap_log import McapRecorder, RecorderParams
 
 from agv_agent import map_codec, protocol
 from agv_agent.depth_codec import encode_depth

@@ -4,7 +4,7 @@ tracking error: issue 4, requirements 2 and 4)."""
 from types import SimpleNamespace
 
 import pytest
-from agv_tools.summary import SummaryBuilder
+from agv_tools.summary_builder import SummaryBuilder
 
 from agv_agent.brain import AgentBrain
 from world_sim.scenario import agent_config, builtin_path, load_scenario

@@ -6,7 +6,7 @@ import threading
 import time
 
 import pytest
-from agv_tools.recorder import McapLog, McapRecorder, RecorderParams, recover
+from agv_tools.mcap_log import McapLog, McapRecorder, RecorderParams, recover
 from mcap.reader import make_reader
 
 from agv_agent import protocol
@@ -194,10 +194,10 @@ def test_a_full_queue_drops_and_counts_instead_of_blocking(tmp_path):
 
 def test_a_full_disk_stops_the_writer_says_why_and_leaves_a_readable_prefix(tmp_path,
                                                                               monkeypatch):
-    import agv_tools.recorder
+    import agv_tools.mcap_log
     from full_disk import full_disk_open
 
-    monkeypatch.setattr(agv_tools.recorder, "open", full_disk_open(15_000), raising=False)
+    monkeypatch.setattr(agv_tools.mcap_log, "open", full_disk_open(15_000), raising=False)
     path = tmp_path / "full.mcap"
     rec = McapRecorder(path, params=RecorderParams(chunk_size=20_000))
     sent = sum(feed(rec, 40).values())

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from agv_tools.json_export import export, to_json_value
-from agv_tools.recorder import LogMessage, McapLog, McapRecorder
+from agv_tools.mcap_log import LogMessage, McapLog, McapRecorder
 from agv_tools.replay import replay_schedule
-from agv_tools.summarize import summarize
-from agv_tools.summary import SummaryBuilder
+from agv_tools.summarize_cli import summarize
+from agv_tools.summary_builder import SummaryBuilder
 from agv_tools.viewer import convert, region_outline
 from mcap.reader import make_reader
 

@@ -8,7 +8,7 @@ from lockstep_runs import arrival_times, cylinder, lockstep_run, min_clearance, 
 
 from agv_agent.mapping.grid import DistanceField
 from agv_agent.planner import PlannerParams, make_planner
-from agv_agent.planner import types as T
+from agv_agent.planner.types import DRIVING, NeighbourState, PlanContext
 from agv_agent.planner.holonomic import speed_within, track, unicycle_command
 from agv_agent.planner.orca import neighbour_estimate
 from agv_agent.planner.polygons import (
@@ -129,23 +129,23 @@ def _inside(poly, pts):
 
 
 def test_stale_neighbours_are_moved_on_then_grown_as_the_dwa_treats_them():
-    nb = T.NeighbourState("b", (0.0, 0.0, 0.0), 0.5, 0.0, (0, 0, 0, 0), 0.2, 1, T.DRIVING,
-                          (5.0, 0.0), age_s=0.4)
+    nb = NeighbourState("b", (0.0, 0.0, 0.0), 0.5, 0.0, (0, 0, 0, 0), 0.2, 1, DRIVING,
+                      (5.0, 0.0), age_s=0.4)
     x, y, vx, vy, r = neighbour_estimate(nb, stale_after_s=0.5, v_max=0.8)
     assert (x, y, vx, vy, r) == pytest.approx((0.2, 0.0, 0.5, 0.0, 0.2))
-    old = T.NeighbourState("b", (0.0, 0.0, 0.0), 0.5, 0.0, (0, 0, 0, 0), 0.2, 1, T.DRIVING,
-                           (5.0, 0.0), age_s=1.5)
+    old = NeighbourState("b", (0.0, 0.0, 0.0), 0.5, 0.0, (0, 0, 0, 0), 0.2, 1, DRIVING,
+                       (5.0, 0.0), age_s=1.5)
     x, y, vx, vy, r = neighbour_estimate(old, stale_after_s=0.5, v_max=0.8)
     assert (x, vx, vy) == pytest.approx((0.25, 0.0, 0.0)) and r == pytest.approx(0.2 + 0.8)
     # past stale_forget_s the state counts for nothing: the plan is the one without it
     field = DistanceField.from_occupancy(np.zeros((80, 140), bool), (-1.0, -2.0), 0.05)
-    ghost = T.NeighbourState("b", (1.0, 0.0, math.pi), 0.0, 0.0, (0, 0, 0, 0), 0.2, 1,
-                             T.DRIVING, (0.0, 0.0), age_s=3.5)
+    ghost = NeighbourState("b", (1.0, 0.0, math.pi), 0.0, 0.0, (0, 0, 0, 0), 0.2, 1,
+                           DRIVING, (0.0, 0.0), age_s=3.5)
     plans = []
     for nbs in ([], [ghost]):
         planner = make_planner("orca", PlannerParams(), ROBOT,
                                FloorPlan((-1.0, -2.0, 6.0, 2.0), (), "prior"))
-        plans.append(planner.plan(T.PlanContext(
+        plans.append(planner.plan(PlanContext(
             pose=np.array([0.0, 0.0, 0.0]), v=0.3, w=0.0, goal=np.array([5.0, 0.0]),
             field=field, neighbours=nbs)))
     assert (plans[0].v, plans[0].w) == (plans[1].v, plans[1].w)

@@ -10,7 +10,7 @@ import pytest
 from agv_agent.brain import AgentBrain
 from agv_agent.mapping.grid import DistanceField
 from agv_agent.planner import PlannerParams, make_planner, registry
-from agv_agent.planner import types as T
+from agv_agent.planner.types import PlanContext
 from agv_agent.planner.dwa_critics import CRITICS
 from agv_agent.planner.orca import OrcaPlanner
 from world_sim.scenario import ScenarioError, agent_config, load_scenario
@@ -21,7 +21,7 @@ USER_PLANNER = textwrap.dedent('''
 
     import numpy as np
 
-    from agv_agent.planner import types as T
+    from agv_agent.planner.types import ARRIVED, Plan
     from agv_agent.robot import rollout
 
 
@@ -34,12 +34,12 @@ USER_PLANNER = textwrap.dedent('''
             self.calls += 1
             dx, dy = ctx.goal[0] - ctx.pose[0], ctx.goal[1] - ctx.pose[1]
             if math.hypot(dx, dy) <= self.robot.goal_tolerance:
-                return T.Plan(0.0, 0.0, np.repeat(ctx.pose[None, :], 5, 0), mode=T.ARRIVED)
+                return Plan(0.0, 0.0, np.repeat(ctx.pose[None, :], 5, 0), mode=ARRIVED)
             err = math.remainder(math.atan2(dy, dx) - ctx.pose[2], 2 * math.pi)
             v = min(self.robot.v_max, ctx.v + self.robot.acc_v * ctx.dt) * max(math.cos(err), 0)
             w = max(-self.robot.w_max, min(self.robot.w_max, 2.0 * err))
             path = rollout(ctx.pose, np.array([v]), np.array([w]), ctx.dt, 20)[0]
-            return T.Plan(v, w, path, n_admissible=1)
+            return Plan(v, w, path, n_admissible=1)
 ''')
 
 BASE_TOML = textwrap.dedent('''
@@ -106,8 +106,8 @@ def test_critics_and_weights_are_data_in_the_planner_table(tmp_path):
     # the order given is the order the critics are asked in, and a critic left out is gone
     planner = make_planner("improved", PlannerParams(critics=("dist", "heading")))
     assert [c.name for c in planner.core.critics] == ["dist", "heading"]
-    ctx = T.PlanContext(pose=np.array([0.0, 0.0, 0.0]), v=0.3, w=0.0,
-                        goal=np.array([3.0, 0.0]), field=EMPTY, want_scores=True)
+    ctx = PlanContext(pose=np.array([0.0, 0.0, 0.0]), v=0.3, w=0.0,
+                      goal=np.array([3.0, 0.0]), field=EMPTY, want_scores=True)
     assert set(planner.plan(ctx).scores) == {"dist", "heading"}
 
 

@@ -6,7 +6,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from agv_tools.plot import plot_run
-from agv_tools.summarize import builder_from_log
+from agv_tools.summarize_cli import builder_from_log
 
 LOG = Path(__file__).resolve().parent.parent / "fixtures" / "wire-v1.mcap"
 

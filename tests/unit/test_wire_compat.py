@@ -6,9 +6,9 @@ from pathlib import Path
 
 import msgpack
 import pytest
-from agv_tools.recorder import McapLog
-from agv_tools.summarize import summarize
-from agv_tools.summary import without_timing
+from agv_tools.mcap_log import McapLog
+from agv_tools.summarize_cli import summarize
+from agv_tools.summary_builder import without_timing
 
 from agv_agent import protocol
 from agv_agent.protocol import DropCounter

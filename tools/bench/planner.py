@@ -12,7 +12,7 @@ import numpy as np
 
 from agv_agent.mapping.grid import DistanceField
 from agv_agent.planner import PlannerParams, make_planner
-from agv_agent.planner import types as T
+from agv_agent.planner.types import DRIVING, NeighbourState, PlanContext
 from agv_agent.planner.registry import FloorPlan
 from agv_agent.planner.window import dynamic_window
 from agv_agent.robot import RobotParams
@@ -41,13 +41,13 @@ def context(rng: np.random.Generator, n_neighbours: int, robot: RobotParams, t: 
         r = rng.uniform(0.8, 2.4) if i % 2 == 0 else rng.uniform(2.6, 5.5)
         a = rng.uniform(-math.pi, math.pi)
         v, w = float(rng.uniform(0, robot.v_max)), float(rng.uniform(-1, 1))
-        nbs.append(T.NeighbourState(
+        nbs.append(NeighbourState(
             f"n{i}", (pose[0] + r * math.cos(a), pose[1] + r * math.sin(a),
                       float(rng.uniform(-math.pi, math.pi))), v, w,
             dynamic_window(v, w, robot, 0.1), robot.radius, int(rng.integers(0, 5)),
-            T.DRIVING, (0.0, 0.0), 0.1))
-    return T.PlanContext(pose=pose, v=0.6, w=0.1, goal=np.array([0.0, 0.0]), field=field, t=t,
-                         agent_id="agv", priority=2, neighbours=nbs)
+            DRIVING, (0.0, 0.0), 0.1))
+    return PlanContext(pose=pose, v=0.6, w=0.1, goal=np.array([0.0, 0.0]), field=field, t=t,
+                       agent_id="agv", priority=2, neighbours=nbs)
 
 
 def run(args) -> dict:

@@ -128,7 +128,7 @@ def _publisher_main(argv: list[str]) -> int:
 
 # ------------------------------------------------------------------ bench
 def _inproc(ticks, seconds: float) -> dict:
-    from agv_tools.recorder import McapRecorder
+    from agv_tools.mcap_log import McapRecorder
 
     with tempfile.TemporaryDirectory() as d:
         rec = McapRecorder(Path(d) / "inproc.mcap")
@@ -151,7 +151,7 @@ def _inproc(ticks, seconds: float) -> dict:
 def run(args) -> dict:
     import zenoh
     from agv_tools.launcher import free_port
-    from agv_tools.recorder import McapRecorder
+    from agv_tools.mcap_log import McapRecorder
 
     from agv_agent.transport import zenoh_config
 

@@ -13,8 +13,8 @@ import json
 import sys
 from pathlib import Path
 
-from agv_tools.recorder import McapLog
-from agv_tools.summary import SummaryBuilder
+from agv_tools.mcap_log import McapLog
+from agv_tools.summary_builder import SummaryBuilder
 
 from agv_agent.protocol import DropCounter
 

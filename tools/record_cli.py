@@ -19,7 +19,7 @@ import threading
 import time
 from pathlib import Path
 
-from agv_tools.recorder import McapRecorder, RecorderParams, recover
+from agv_tools.mcap_log import McapRecorder, RecorderParams, recover
 
 from agv_agent import protocol
 from agv_agent.protocol import Keys
