@@ -109,10 +109,9 @@ class AgentBrain:
         c = self.counters
         c.cycles += 1
         # the encoder counts cover every tick since the last sense this brain saw: a realtime
-        # agent that fell behind skips senses, and the velocity over one period would then be
-        # 2-3x the real one (its dynamic window, its "braking" command and the V_d it tells
-        # its neighbours all centred on a speed it does not have: overloaded 16-AGV fleets
-        # accelerated into racks and each other while no sample was admissible)
+        # agent that fell behind skips senses, and over one period the velocity would come out
+        # 2-3x the real one, and with it the dynamic window, the brake and the V_d it tells
+        # its neighbours
         self.step_ticks = 1 if self.last_tick is None else max(1, sense["tick"] - self.last_tick)
         self.last_tick = sense["tick"]
         self.odometry.update(*sense["enc"], dt=self.step_ticks * self.dt)
@@ -214,9 +213,8 @@ class AgentBrain:
         every = self.planner.p.replan_every
         if self.last_plan is None or every == 1 or NO_SAMPLE in self.last_plan.rejected:
             # a brake (no admissible sample) is not held: one brake slows by acc_v * dt (eq
-            # 10's window), so held for 4 cycles it brakes at a quarter of the AGV's rate.
-            # Planning every third cycle, a warehouse-8 AGV at 0.65 m/s braked so into a rack
-            # (lockstep seed 3, `agv-fleet trace`). Re-planned every cycle: full rate.
+            # 10's window), so held for several cycles it would brake at a fraction of the
+            # AGV's rate
             return True
         age = self.plan_age + self.step_ticks     # the last plan's age at this cycle [ticks]
         if age < every:
@@ -229,8 +227,7 @@ class AgentBrain:
     def _held_plan_clear(self, ctx: PlanContext, age: int) -> bool:
         """Does the held plan keep clear, over the next reach_time, of every neighbour heard
         recently, each going straight on at its reported speed? A held plan knows nothing of
-        what the neighbours did since it was made: planning every third cycle without this
-        check, warehouse-8 (lockstep) had 4 collisions in 8 runs."""
+        what the neighbours did since it was made."""
         nbs = heard_recently(ctx.neighbours, self.forget_s)
         if not nbs:
             return True

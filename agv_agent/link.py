@@ -6,7 +6,7 @@ Loss is decided by a hash of (seed, sender, receiver, tick), so a lockstep run l
 messages every time. A neighbour that goes out of reach is not forgotten: its last state is
 kept and ages, and the planner treats old information conservatively.
 
-Trust (issue 8): a state that moved further than the sender could have driven since its
+Trust: a state that moved further than the sender could have driven since its
 previous state, or claims a speed beyond the limit, is flagged (`counters["implausible_state"]`)
 and not stored, so the last trusted state keeps ageing. The bound grows with the elapsed sim
 time, so a sender whose estimate really jumped (a large localisation correction) is trusted

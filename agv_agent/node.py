@@ -433,8 +433,8 @@ class AgentNode:
             "latency_ms_p99": lat_p99,
             "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
             "state_subscriptions": len(self.state_subs),
-            # the process's thread switches since tick 0 and its OS threads (issue 8: each
-            # pooled or per-subscriber thread wake is a switch on a shared 2-core box)
+            # the process's thread switches since tick 0 and its OS threads (each pooled or
+            # per-subscriber thread wake is a switch on a shared 2-core box)
             "context_switches": context_switches() - self.switches_at_start,
             "os_threads": os_threads(),
             "cpus_allowed": cpus_allowed(),          # 1 when pinned (`run --pin-agents`)

@@ -1,8 +1,9 @@
-"""The wire protocol: every key expression and every message schema, in one place (DESIGN §3).
+"""The wire protocol: every key expression and every message schema, in one place
+(docs/architecture.md#keys-and-messages).
 
 Both the world and the agents import this module; no other module builds a key string by hand.
 Payloads are msgpack maps that carry the schema version under "ver" (not "v", which is the
-linear velocity of `cmd` and `state`, DESIGN §3). The schemas are msgspec types with bounds.
+linear velocity of `cmd` and `state`). The schemas are msgspec types with bounds.
 `decode` never raises on bad input: a payload that fails validation (not msgpack, wrong type,
 missing field, NaN/inf, out-of-range, oversized) is dropped, counted in a `DropCounter`, and
 `None` is returned.

@@ -234,7 +234,7 @@ class MpcTracker:
             check_termination=p.check_termination,
             # OSQP's default (0) picks the rho-update interval from the measured setup time,
             # so the iterates would depend on machine load; a fixed interval keeps lockstep
-            # runs reproducible (DESIGN §6).
+            # runs reproducible (docs/architecture.md#lockstep).
             adaptive_rho_interval=p.adaptive_rho_interval,
             time_limit=p.time_limit_s if p.time_limit_s > 0 else _NO_TIME_LIMIT)
         self._setup_args = (hess, amat)

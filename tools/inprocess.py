@@ -3,8 +3,9 @@
 It runs exactly what the processes of a lockstep run do, in the same order: tick k's sense of
 every agent (its link row restricted to the senders that answered tick k-1), each brain's step
 on the neighbour states its own link layer delivers, the commands, one physics period. Every
-message goes through the wire encoding, so a run here gives the same summary.json as
-`agv-fleet run` (tests/integration/test_inprocess.py holds the two side by side). It is the
+message goes through the wire encoding, so a run here gives the summary.json of
+`agv-fleet run` (tests/integration/test_inprocess.py holds the two side by side: the live
+launcher's lacks the tick-0 truth, a fraction of a mm of path). It is the
 tool for tuning and for suites of many runs; the fleet itself is proven with real processes.
 
 Process faults (kill_agent, kill_world) need processes, and are refused here.

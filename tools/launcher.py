@@ -48,7 +48,7 @@ class RunOptions:
     map: str | None = None
     radio: str | None = None
     record: bool = True
-    rerun: str | None = None               # stream live to a rerun viewer / .rrd (issue 7)
+    rerun: str | None = None               # stream live to a rerun viewer / .rrd
     foxglove_port: int | None = None       # serve the run live to Foxglove on this port
     foxglove_mcap: Path | None = None      # write the run in Foxglove's well-known schemas
     progress: bool = True
@@ -121,7 +121,7 @@ class Fleet:
         from agv_agent.jit_cache import warm
 
         warm()
-        # issue 6: `agv-fleet inject --run DIR` reads where this fleet listens
+        # `agv-fleet inject --run DIR` reads where this fleet listens
         (o.out / "endpoint").write_text(self.endpoint + "\n")
         common = ["--ns", o.ns]
         world = ["world", o.scenario_arg, *common, "--listen", self.endpoint,

@@ -1,4 +1,4 @@
-"""summary.json (DESIGN §5) from the fleet's own traffic.
+"""summary.json (docs/architecture.md#results) from the fleet's own traffic.
 
 `SummaryBuilder.feed(msg_type, msg)` takes decoded bus messages in arrival order: the `start`
 event (which carries the scenario's geometry), `truth` (true poses at every physics substep),

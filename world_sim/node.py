@@ -1,4 +1,5 @@
-"""The world process: `WorldSim` driven over Zenoh, in lockstep or on the wall clock (DESIGN §6).
+"""The world process: `WorldSim` driven over Zenoh, in lockstep or on the wall clock
+(docs/architecture.md#lockstep).
 
 Keys (agv_agent.protocol.Keys):
   publishes  sim/{id}/sense, sim/links, sim/events, sim/truth, liveliness alive/world
@@ -375,7 +376,7 @@ class WorldNode:
             # fault_end events are carried out by the launcher, which owns the processes
             groups = msg.get("groups") or []
             pairs = msg.get("pairs") or []
-            # issue 6: `groups`/`pairs` are schema "any" and ids are free text; a malformed or
+            # `groups`/`pairs` are schema "any" and ids are free text; a malformed or
             # unknown one (e.g. kill_agent of "world": the launcher would kill the world) is
             # dropped and counted rather than crashing this loop or reaching the launcher
             def known(xs) -> bool:

@@ -1,4 +1,4 @@
-"""The simulated range-limited radio: who can hear whom now (DESIGN §3 `sim/links`).
+"""The simulated range-limited radio: who can hear whom now (the `sim/links` table).
 
 Pure. The world computes the table from true positions and the active faults each control
 period; each agent's link layer (agv_agent.link) applies it to what it receives.

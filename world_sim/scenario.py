@@ -1,4 +1,5 @@
-"""Scenario files (DESIGN §4): TOML in, a validated `Scenario` out, or one clear error line.
+"""Scenario files: TOML in, a validated `Scenario` out, or one clear error line
+(docs/architecture.md#scenarios).
 
 Every error names the file and the key path, e.g.
     paper.toml: agents[1].start: inside obstacle obstacles[3] (gap -0.12 m)

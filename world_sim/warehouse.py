@@ -1,4 +1,4 @@
-"""`warehouse`: a seeded warehouse floor for any number of AGVs (issue 8).
+"""`warehouse`: a seeded warehouse floor for any number of AGVs.
 
 Shelf racks (boxes) stand in rows; between rows run aisles that alternate between two-lane
 (2.0 m) and single-lane (0.8 m: one AGV of radius 0.2 passes, two cannot), and cross-aisles

@@ -1,4 +1,4 @@
-"""Link faults over real Zenoh: each kind changes exactly what is delivered (issue 6).
+"""Link faults over real Zenoh: each kind changes exactly what is delivered.
 
 One lockstep `agv-fleet run` with every link fault scheduled in its own window, then the recorded
 MCAP is checked tick by tick: the world's `sim/links` table, the row in every agent's `sense`,
@@ -74,7 +74,8 @@ WINDOWS = {"blackout": (10, 30), "drop": (40, 60), "loss": (70, 90), "delay": (1
 
 
 def expected_link(kind: str | None, tx: str, rx: str):
-    """What the link tx -> rx is worth under one fault, written out by hand from issue 6."""
+    """What the link tx -> rx is worth under one fault, written out by hand from the
+    fault kinds' definitions (world_sim.faults)."""
     if kind == "blackout" and "agv1" in (tx, rx):
         return None
     if kind == "drop" and (tx, rx) == ("agv1", "agv2"):
@@ -248,7 +249,7 @@ def test_faults_injected_at_runtime_with_agv_fleet_inject(tmp_path):
 def test_drop_loss_delay_injected_at_runtime_change_exactly_their_links(tmp_path):
     """The three link faults the runtime test above does not send (drop, loss, delay), each
     from `agv-fleet inject` into a running fleet: the world's table and every agent's sense row
-    change exactly as issue 6 says, in the windows the world's fault events give."""
+    change exactly as their kinds say, in the windows the world's fault events give."""
     (tmp_path / "plain.toml").write_text(SCENARIO)
     out = tmp_path / "out"
     with running_fleet(tmp_path / "plain.toml", out, "--map", "prior", "--planner", "baseline",

@@ -1,4 +1,4 @@
-"""A LAN across network namespaces (issue 6): one namespace per host, joined by veth pairs to a
+"""A LAN across network namespaces: one namespace per host, joined by veth pairs to a
 bridge in a "switch" namespace, private addresses only inside them, real packet loss from
 iptables on a receiver's INPUT chain. The host's own interfaces are never touched; the
 namespaces are created and always deleted by the fixture. Needs root, `ip` and `iptables`

@@ -1,4 +1,4 @@
-"""Process faults and liveliness over real Zenoh (issue 6): `agv-fleet run` carries out the
+"""Process faults and liveliness over real Zenoh: `agv-fleet run` carries out the
 kill_agent / kill_world faults, scheduled or injected with `agv-fleet inject`; the recorded MCAP
 shows what the world and the agents did about it."""
 import json
@@ -106,7 +106,7 @@ def test_killed_agent_is_braked_avoided_and_a_restarted_one_rejoins(tmp_path):
 def test_killing_the_world_brakes_the_agents_and_they_exit(tmp_path):
     summary, (events, truth, cmds, states) = _run(tmp_path, KILL_WORLD, "--planner", "baseline")
     assert summary["end_reason"] == "world_killed"
-    # issue 7: the log alone gives the same summary (it was "incomplete": no run_end)
+    # the log alone gives the same summary, though it has no run_end
     p = run("summarize", str(tmp_path / "out" / "fleet.mcap"), timeout=120)
     assert p.returncode == 0, p.stderr
     live = {k: v for k, v in summary.items() if k != "exit_codes"}   # launcher-only field

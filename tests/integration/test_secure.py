@@ -1,4 +1,4 @@
-"""The secured fleet (issue 8): `agv-fleet secure` configs on a real Zenoh router with its ACL.
+"""The secured fleet: `agv-fleet secure` configs on a real Zenoh router with its ACL.
 
 One router (the module's fixture) enforces user/password authentication and the access-control
 list over TLS; every other process is a client with its own credentials. Checked: nobody joins

@@ -1,4 +1,4 @@
-"""How samples reach the fleet's callbacks (issue 8, scale): `transport.direct` runs a
+"""How samples reach the fleet's callbacks: `transport.direct` runs a
 subscriber's callback in the Zenoh thread that received the sample, not in a Python thread of
 its own per subscriber (zenoh-python's default for a plain callable). Two real sessions on
 loopback, explicit endpoints, no scouting."""

@@ -1,6 +1,6 @@
 """The agent's per-cycle logic (AgentBrain): what the tracker did reaches the `stats` counters,
 and the summary builder copies them into summary.json (mpc_fallbacks, control effort,
-tracking error: issue 4, requirements 2 and 4)."""
+tracking error)."""
 from types import SimpleNamespace
 
 import pytest

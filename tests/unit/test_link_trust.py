@@ -1,4 +1,4 @@
-"""The link layer distrusts states that move further than physics allows (issue 8)."""
+"""The link layer distrusts states that move further than physics allows."""
 import math
 
 import pytest

@@ -1,4 +1,4 @@
-"""The navigation function's window (issue 8): on a floor larger than `window` the fine
+"""The navigation function's window: on a floor larger than `window` the fine
 cost-to-go covers only a window round the AGV, seeded by a coarse grid of the whole floor."""
 from __future__ import annotations
 

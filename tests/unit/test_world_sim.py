@@ -1,4 +1,4 @@
-"""The world's simulation core without Zenoh (issue 2, requirement 4): collisions of every kind
+"""The world's simulation core without Zenoh: collisions of every kind
 are events, after which the collided AGVs stop; arrivals are events; the run end is detected."""
 import math
 
