@@ -25,11 +25,25 @@ def pins(lock: Path) -> dict[str, Version]:
     return out
 
 
+def extra(project: dict, name: str) -> list[str]:
+    """The requirements of an extra, with the project's own extras it names (`agv-fleet[x]`)
+    replaced by theirs."""
+    out = []
+    for spec in project["optional-dependencies"][name]:
+        req = Requirement(spec)
+        if canonicalize_name(req.name) == canonicalize_name(project["name"]):
+            for inner in sorted(req.extras):
+                out += extra(project, inner)
+        else:
+            out.append(spec)
+    return out
+
+
 def test_every_dependency_is_pinned_within_its_range_and_both_locks_agree():
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     runtime, dev = pins(ROOT / "requirements.lock"), pins(ROOT / "requirements-dev.lock")
     for spec, lock in [(s, runtime) for s in project["dependencies"]] + \
-            [(s, dev) for s in project["optional-dependencies"]["dev"]]:
+            [(s, dev) for s in extra(project, "dev")]:
         req = Requirement(spec)
         name = canonicalize_name(req.name)
         assert name in lock, f"{name} is not in the lock: run `make lock`"
@@ -37,3 +51,6 @@ def test_every_dependency_is_pinned_within_its_range_and_both_locks_agree():
             f"{name}=={lock[name]} is outside {req.specifier}: run `make lock`"
     assert {n: v for n, v in dev.items() if n in runtime} == runtime
     assert "pytest" not in runtime and "eclipse-zenoh" in runtime
+    # a robot's install: none of the toolkit's viewer, recorder, plots or progress bars
+    assert {"rerun-sdk", "matplotlib", "tqdm", "mcap", "foxglove-sdk", "pyrvo"}.isdisjoint(runtime)
+    assert {"rerun-sdk", "matplotlib", "pyrvo", "import-linter"} <= set(dev)
