@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -19,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import zenoh
-from agv_tools.summary import SummaryBuilder
+from agv_tools.summary_builder import SummaryBuilder
 
 from agv_agent import protocol
 from agv_agent.lifeline import Lifeline
@@ -49,7 +48,7 @@ class RunOptions:
     map: str | None = None
     radio: str | None = None
     record: bool = True
-    rerun: str | None = None               # stream live to a rerun viewer / .rrd (issue 7)
+    rerun: str | None = None               # stream live to a rerun viewer / .rrd
     foxglove_port: int | None = None       # serve the run live to Foxglove on this port
     foxglove_mcap: Path | None = None      # write the run in Foxglove's well-known schemas
     progress: bool = True
@@ -90,6 +89,11 @@ def _child_argv(*words: str) -> list[str]:
     return [sys.executable, "-m", "agv_tools.cli", *words]
 
 
+def agent_argv(*words: str) -> list[str]:
+    """An agent's command line: the robot's own entry point, as on a robot (no toolkit)."""
+    return [sys.executable, "-m", "agv_agent", *words]
+
+
 class Fleet:
     """The processes of one run."""
 
@@ -117,7 +121,7 @@ class Fleet:
         from agv_agent.jit_cache import warm
 
         warm()
-        # issue 6: `agv-fleet inject --run DIR` reads where this fleet listens
+        # `agv-fleet inject --run DIR` reads where this fleet listens
         (o.out / "endpoint").write_text(self.endpoint + "\n")
         common = ["--ns", o.ns]
         world = ["world", o.scenario_arg, *common, "--listen", self.endpoint,
@@ -138,7 +142,7 @@ class Fleet:
             self.start_agent(a.id)
 
     def start_agent(self, agent_id: str) -> None:
-        argv = _child_argv("agent", "--id", agent_id, "--ns", self.opts.ns,
+        argv = agent_argv("--id", agent_id, "--ns", self.opts.ns,
                            "--connect", self.endpoint, "--listen", "tcp/127.0.0.1:0",
                            "--start-timeout", str(self.opts.start_timeout_s))
         if self.opts.plan_scores:
@@ -241,7 +245,7 @@ def run_fleet(sc: Scenario, opts: RunOptions, stop: threading.Event) -> tuple[in
             print(f"foxglove: ws://127.0.0.1:{foxglove.sink.port} (layout: "
                   f"{opts.out / 'foxglove-layout.json'})", file=sys.stderr)
     if opts.record:
-        from agv_tools.recorder import McapRecorder
+        from agv_tools.mcap_log import McapRecorder
 
         watch.recorder = McapRecorder(opts.out / "fleet.mcap", ns=opts.ns)
     live_view = None
@@ -448,9 +452,3 @@ def print_table(summary: dict, out: Path, stream=sys.stdout) -> None:
     print(f"files: {files}", file=stream)
 
 
-def install_stop_handlers(stop: threading.Event) -> None:
-    def handler(signum, frame):
-        stop.set()
-
-    signal.signal(signal.SIGINT, handler)
-    signal.signal(signal.SIGTERM, handler)

@@ -21,7 +21,7 @@ import time
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
-from agv_tools.recorder import LogMessage, McapLog
+from agv_tools.mcap_log import LogMessage, McapLog
 
 from agv_agent.protocol import Keys
 from agv_agent.transport import add_zenoh_arguments, config_from_args
@@ -96,7 +96,7 @@ def _wait_for_tokens(session, keys: Keys, names: list[str], timeout: float) -> s
 
 def main(args) -> int:
     import zenoh
-    from agv_tools.launcher import install_stop_handlers
+    from agv_agent.lifeline import install_stop_handlers
 
     path = Path(args.input)
     if not path.exists():

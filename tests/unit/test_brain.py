@@ -1,10 +1,10 @@
 """The agent's per-cycle logic (AgentBrain): what the tracker did reaches the `stats` counters,
 and the summary builder copies them into summary.json (mpc_fallbacks, control effort,
-tracking error: issue 4, requirements 2 and 4)."""
+tracking error)."""
 from types import SimpleNamespace
 
 import pytest
-from agv_tools.summary import SummaryBuilder
+from agv_tools.summary_builder import SummaryBuilder
 
 from agv_agent.brain import AgentBrain
 from world_sim.scenario import agent_config, builtin_path, load_scenario

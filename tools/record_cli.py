@@ -19,7 +19,7 @@ import threading
 import time
 from pathlib import Path
 
-from agv_tools.recorder import McapRecorder, RecorderParams, recover
+from agv_tools.mcap_log import McapRecorder, RecorderParams, recover
 
 from agv_agent import protocol
 from agv_agent.protocol import Keys
@@ -60,7 +60,7 @@ def main(args) -> int:
         print("error: give OUT.mcap (or --recover IN OUT)", file=sys.stderr)
         return 2
     import zenoh
-    from agv_tools.launcher import install_stop_handlers
+    from agv_agent.lifeline import install_stop_handlers
 
     keys = Keys(args.ns)
     stop = threading.Event()
