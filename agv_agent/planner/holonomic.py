@@ -57,6 +57,8 @@ def speed_within(rows, theta: float, v_lo: float, v_top: float) -> float:
     """The fastest speed t in [v_lo, v_top] whose velocity t (cos theta, sin theta) keeps to
     every half-plane row; when none does, the speed that violates them least (the smallest
     worst violation, which is convex in t: found among the ends and the crossings)."""
+    # a cap below what the AGV can brake to this period (the window's v_lo) is the brake
+    v_top = max(v_top, v_lo)
     ex, ey = math.cos(theta), math.sin(theta)
     lo, hi = v_lo, v_top
     for dx, dy, c in rows:

@@ -65,6 +65,9 @@ def test_the_speed_along_the_heading_keeps_to_the_orca_half_planes():
     # none keeps to x >= 0.5 and x <= 0.2: the least worst violation, in between
     rows2 = rows + [(0.0, -1.0, 0.5)]
     assert speed_within(rows2, 0.0, 0.0, 0.8) == pytest.approx(0.35)
+    # a cap below the window's lowest speed (a fast AGV told to stop) is the hardest brake,
+    # not an error: the in-process crossings suite crashed on it
+    assert speed_within(rows2, 0.0, 0.5, 0.1) == pytest.approx(0.5)
 
 
 def test_floor_plan_polygons_hold_the_obstacles_and_run_counter_clockwise():
