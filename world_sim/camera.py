@@ -34,7 +34,7 @@ class CameraParams:
     pitch_deg: float = 10.0          # tilt of the optical axis below the horizon [deg]
     # 5 Hz, half the control rate: the map is of static things and moves 16 cm between frames
     # at v_max, while each frame costs an agent ~4 ms (ray insertion); with frames staggered
-    # across AGVs this is what keeps 16 AGVs real-time on 2 cores (README, bench fleet)
+    # across AGVs this is what keeps 16 AGVs real-time on 2 cores (`agv-fleet bench fleet`)
     rate_hz: float = 5.0             # frames per second
     depth_noise: float = 0.0025      # k in sigma = k * d^2 [1/m]: stereo-like error growth
     quantisation_mm: int = 1         # depth step of the uint16 image [mm]

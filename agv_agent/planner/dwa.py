@@ -7,7 +7,7 @@ import zlib
 
 import numpy as np
 
-from agv_agent.planner import types as T
+from agv_agent.planner import types as plan_types
 from agv_agent.planner.critics import Candidates, Critic, field_lookup
 from agv_agent.planner.dwa_critics import CRITICS, SCORED, build_critics
 from agv_agent.planner.navigation import NavigationFunction
@@ -40,7 +40,7 @@ class DwaCore:
     def window_time(self, ctx) -> float:
         return self.p.window_time if self.p.window_time > 0 else ctx.dt
 
-    def evaluate(self, ctx: T.PlanContext, v_cap: float = math.inf, relaxed: bool = False,
+    def evaluate(self, ctx: plan_types.PlanContext, v_cap: float = math.inf, relaxed: bool = False,
                  aim=None, guide=None):
         """One evaluation. Returns (Plan, found) where found says a sample was admissible."""
         vd = dynamic_window(ctx.v, ctx.w, self.robot, self.window_time(ctx))
@@ -92,7 +92,7 @@ class DwaCore:
             cmd_v, cmd_w = self.brake(ctx, vd, ctx.goal if aim is None else aim, v, w, cand)
             path = rollout(np.asarray(ctx.pose, dtype=float), np.array([cmd_v]),
                            np.array([cmd_w]), ctx.dt, self.p.horizon_steps)[0]
-        plan = T.Plan(v=cmd_v, w=cmd_w, trajectory=path, vd=vd, n_samples=int(v.size),
+        plan = plan_types.Plan(v=cmd_v, w=cmd_w, trajectory=path, vd=vd, n_samples=int(v.size),
                       n_admissible=n_ok, rejected=rejected, scores=raw,
                       samples=np.stack([v, w], axis=1) if raw is not None else None)
         return plan, found
@@ -150,7 +150,7 @@ class DwaPlanner:
         self.nav = NavigationFunction.from_params(params, robot.radius) \
             if params.heading_aim == "path" else None
 
-    def at_goal(self, ctx: T.PlanContext) -> bool:
+    def at_goal(self, ctx: plan_types.PlanContext) -> bool:
         """Arrival, and it is final: the AGV heads for the goal point itself and counts as
         arrived within half the goal tolerance (or stopped within all of it); then it stays,
         whatever odometry or coasting make of the last centimetres."""
@@ -160,7 +160,7 @@ class DwaPlanner:
             self.arrived = True
         return self.arrived
 
-    def approach_cap(self, ctx: T.PlanContext, goal) -> float:
+    def approach_cap(self, ctx: plan_types.PlanContext, goal) -> float:
         """Speed cap that makes the AGV arrive instead of orbiting: v <= sqrt(2 a d), braking
         to a stop on the goal point, and near the goal also v <= v_max cos(heading error) so
         it turns first, then drives in."""
@@ -211,7 +211,7 @@ class DwaPlanner:
         here = float(field_lookup(ctx.field, np.array([ctx.pose[0]]), np.array([ctx.pose[1]]))[0])
         return here < self.robot.radius + self.p.turn_room
 
-    def turn_in_place(self, ctx, aim, guide) -> T.Plan | None:
+    def turn_in_place(self, ctx, aim, guide) -> plan_types.Plan | None:
         """Facing far off the path, turn on the spot at the robot's rate (braking to stop on
         the path's heading) before the DWA drives again. A DWA sample's heading is judged
         after a constant turn rate, so from far off it only ever turns as fast as closes the
@@ -241,15 +241,15 @@ class DwaPlanner:
         v = vd[0]
         path = rollout(np.asarray(ctx.pose, dtype=float), np.array([v]), np.array([w]),
                        ctx.dt, self.p.horizon_steps)[0]
-        return T.Plan(v=v, w=w, trajectory=path, vd=vd, n_samples=0, n_admissible=0,
+        return plan_types.Plan(v=v, w=w, trajectory=path, vd=vd, n_samples=0, n_admissible=0,
                       rejected={})
 
-    def stop_plan(self, ctx, mode: str) -> T.Plan:
+    def stop_plan(self, ctx, mode: str) -> plan_types.Plan:
         vd = dynamic_window(ctx.v, ctx.w, self.robot, self.core.window_time(ctx))
         path = np.repeat(np.asarray(ctx.pose, dtype=float)[None, :], self.p.horizon_steps, 0)
-        return T.Plan(v=0.0, w=0.0, trajectory=path, mode=mode, vd=vd)
+        return plan_types.Plan(v=0.0, w=0.0, trajectory=path, mode=mode, vd=vd)
 
-    def drive(self, ctx: T.PlanContext, goal, v_cap: float, mode: str) -> T.Plan:
+    def drive(self, ctx: plan_types.PlanContext, goal, v_cap: float, mode: str) -> plan_types.Plan:
         """Plan towards `goal` (may be a temporary one) with the speed cap; handles stalls."""
         if goal is not ctx.goal:
             ctx = dataclasses.replace(ctx, goal=np.asarray(goal, dtype=float))
@@ -300,10 +300,10 @@ class BaselinePlanner(DwaPlanner):
         super().__init__(params, robot, build_critics(
             params, robot, params.critics or self.default_critics))
 
-    def plan(self, ctx: T.PlanContext) -> T.Plan:
+    def plan(self, ctx: plan_types.PlanContext) -> plan_types.Plan:
         if self.at_goal(ctx):
-            return self.stop_plan(ctx, T.ARRIVED)
-        return self.drive(ctx, ctx.goal, math.inf, T.DRIVING)
+            return self.stop_plan(ctx, plan_types.ARRIVED)
+        return self.drive(ctx, ctx.goal, math.inf, plan_types.DRIVING)
 
 
 class ImprovedPlanner(DwaPlanner):
@@ -321,7 +321,7 @@ class ImprovedPlanner(DwaPlanner):
         self.rules = PriorityRules(params, robot)
         self.nav_blocked = standing_discs
 
-    def plan(self, ctx: T.PlanContext) -> T.Plan:
+    def plan(self, ctx: plan_types.PlanContext) -> plan_types.Plan:
         heard = heard_recently(ctx.neighbours, self.p.stale_forget_s)
         if len(heard) != len(ctx.neighbours):
             ctx = dataclasses.replace(ctx, neighbours=heard)
@@ -334,7 +334,7 @@ class ImprovedPlanner(DwaPlanner):
             self.arrived = False
             plan = self.drive(ctx, decision.goal, decision.v_cap, decision.mode)
         elif self.at_goal(ctx):
-            plan = self.stop_plan(ctx, T.ARRIVED)
+            plan = self.stop_plan(ctx, plan_types.ARRIVED)
         else:
             plan = self.drive(ctx, ctx.goal, decision.v_cap, decision.mode)
         plan.rank = decision.rank
@@ -358,24 +358,25 @@ def heard_recently(neighbours, forget_s: float) -> list:
     return [nb for nb in neighbours if nb.age_s <= forget_s]
 
 
-def sensed_agv_discs(ctx: T.PlanContext) -> np.ndarray:
+def sensed_agv_discs(ctx: plan_types.PlanContext) -> np.ndarray:
     """Neighbours within r_s as discs: what the camera shows of them."""
     return discs(nb for nb in ctx.neighbours if math.hypot(
         nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1]) <= ctx.sense_range)
 
 
-def standing_discs(ctx: T.PlanContext, standing_speed: float = 0.05) -> np.ndarray:
+def standing_discs(ctx: plan_types.PlanContext, standing_speed: float = 0.05) -> np.ndarray:
     """Neighbours the path should go round, as discs: those stopped for good (a vanished
     process's AGV, braked by the world; a collided one) or arrived, and those standing still
     within r_s. The map never shows AGVs (the camera mapper masks them, a prior map never had
     them), so the path ran straight through an AGV parked in the way and the heading term
     held the planner against it."""
-    return discs(nb for nb in ctx.neighbours if nb.mode in (T.STOPPED, T.ARRIVED) or (
+    passive = (plan_types.STOPPED, plan_types.ARRIVED)
+    return discs(nb for nb in ctx.neighbours if nb.mode in passive or (
         abs(nb.v) < standing_speed and math.hypot(nb.pose[0] - ctx.pose[0],
                                                   nb.pose[1] - ctx.pose[1]) <= ctx.sense_range))
 
 
-def goal_distance(ctx: T.PlanContext) -> float:
+def goal_distance(ctx: plan_types.PlanContext) -> float:
     return math.hypot(ctx.goal[0] - ctx.pose[0], ctx.goal[1] - ctx.pose[1])
 
 

@@ -178,7 +178,8 @@ class ReachRegionCritic(Critic):
     def __init__(self, robot: RobotParams, reach_time: float, margin: float,
                  stale_after_s: float, yield_margin: float = 0.0,
                  stale_forget_s: float = 3.0, prioritised: bool = True,
-                 brake_share: float = 0.75):
+                 brake_share: float = 0.75, least_bad_tol: float = 0.005,
+                 approach_tol: float = 0.001):
         super().__init__(0.0)
         self.prioritised = prioritised
         self.brake_share = brake_share
@@ -188,8 +189,8 @@ class ReachRegionCritic(Critic):
         self.yield_margin = yield_margin
         self.stale_after_s = stale_after_s
         self.stale_forget_s = stale_forget_s
-        self.least_bad_tol = 0.005     # [m]; granted anew each cycle, so kept small
-        self.approach_tol = 0.001      # [m]; inside the margin, how much closer a sample may get
+        self.least_bad_tol = least_bad_tol
+        self.approach_tol = approach_tol
         self.mask = None
 
     def prepare(self, ctx, cand: Candidates):

@@ -14,9 +14,8 @@ its most open cell, joined where the sight line between those cells keeps the cl
 coarse_grid), and the fine Dijkstra runs from a virtual source joined to them. The window
 moves with the AGV; where the AGV's own cell is unreachable in it, the whole floor is
 searched, as on a small floor. The coarse grid only ranks the ways out of the window (inside
-it the path is the fine grid's), but a wrong ranking sends the AGV at a wall: a first,
-max-pooled version joined blocks through racks' seen faces, and overloaded 32-AGV runs of it
-collided (README, "Benchmarks").
+it the path is the fine grid's), but a wrong ranking sends the AGV at a wall: a max-pooled
+coarse grid joined blocks through racks' seen faces and sent AGVs into them.
 """
 from __future__ import annotations
 

@@ -28,7 +28,7 @@ import zlib
 
 import numpy as np
 
-from agv_agent.planner import types as T
+from agv_agent.planner import types as plan_types
 from agv_agent.planner.dwa import goal_distance, heard_recently
 from agv_agent.planner.holonomic import track
 from agv_agent.planner.navigation import NavigationFunction
@@ -40,7 +40,7 @@ from agv_agent.planner.window import dynamic_window
 from agv_agent.robot import RobotParams
 
 
-def neighbour_estimate(nb: T.NeighbourState, stale_after_s: float, v_max: float):
+def neighbour_estimate(nb: plan_types.NeighbourState, stale_after_s: float, v_max: float):
     """(x, y, vx, vy, radius) of a neighbour now, from its state of age nb.age_s."""
     x, y, th = nb.pose
     a = min(nb.age_s, stale_after_s)
@@ -96,7 +96,7 @@ class OrcaPlanner:
                                                    field.resolution)
         return self.map_polygons
 
-    def simulator(self, ctx: T.PlanContext, passive) -> object:
+    def simulator(self, ctx: plan_types.PlanContext, passive) -> object:
         """The RVO2 simulator with this cycle's obstacles, rebuilt only when they changed
         (RVO2 cannot remove an obstacle); its agents are added anew every cycle."""
         polys = self.static_polygons(ctx.field)
@@ -116,7 +116,7 @@ class OrcaPlanner:
         return self.sim
 
     # -------------------------------------------------------------- plan
-    def preferred_velocity(self, ctx: T.PlanContext, stopped) -> np.ndarray:
+    def preferred_velocity(self, ctx: plan_types.PlanContext, stopped) -> np.ndarray:
         if self.nav.built_at == -math.inf:      # a fixed per-agent phase of the refreshes
             self.nav.refresh_offset_s = self.p.nav_refresh_s * (
                 zlib.crc32(ctx.agent_id.encode()) % 997) / 997
@@ -133,12 +133,12 @@ class OrcaPlanner:
         speed = min(self.robot.v_max, math.sqrt(2.0 * self.p.goal_decel * goal_distance(ctx)))
         return d / n * speed
 
-    def stop_plan(self, ctx: T.PlanContext, mode: str) -> T.Plan:
+    def stop_plan(self, ctx: plan_types.PlanContext, mode: str) -> plan_types.Plan:
         vd = dynamic_window(ctx.v, ctx.w, self.robot, ctx.dt)
         path = np.repeat(np.asarray(ctx.pose, float)[None, :], self.p.horizon_steps, 0)
-        return T.Plan(v=0.0, w=0.0, trajectory=path, mode=mode, vd=vd)
+        return plan_types.Plan(v=0.0, w=0.0, trajectory=path, mode=mode, vd=vd)
 
-    def at_goal(self, ctx: T.PlanContext) -> bool:
+    def at_goal(self, ctx: plan_types.PlanContext) -> bool:
         """Arrival as the DWAs have it, and final: within half the goal tolerance, or stopped
         within all of it."""
         d, tol = goal_distance(ctx), self.robot.goal_tolerance
@@ -146,9 +146,9 @@ class OrcaPlanner:
             self.arrived = True
         return self.arrived
 
-    def plan(self, ctx: T.PlanContext) -> T.Plan:
+    def plan(self, ctx: plan_types.PlanContext) -> plan_types.Plan:
         if self.at_goal(ctx):
-            return self.stop_plan(ctx, T.ARRIVED)
+            return self.stop_plan(ctx, plan_types.ARRIVED)
         heard = heard_recently(ctx.neighbours, self.p.stale_forget_s)
         passive = [nb for nb in heard if nb.mode in PASSIVE]
         moving = [nb for nb in heard if nb.mode not in PASSIVE]
@@ -165,7 +165,7 @@ class OrcaPlanner:
             sim.add_agent((nx, ny), p.orca_neighbour_dist, p.orca_max_neighbours,
                           p.orca_time_horizon, p.orca_time_horizon_obst,
                           r + p.safety_margin, max(robot.v_max, math.hypot(vx, vy)), (vx, vy))
-        stopped = [nb for nb in heard if nb.mode == T.STOPPED]   # as the improved DWA's
+        stopped = [nb for nb in heard if nb.mode == plan_types.STOPPED]   # as the improved DWA's
         sim.set_agent_pref_velocity(me, tuple(float(c) for c in
                                               self.preferred_velocity(ctx, stopped)))
         sim.do_step()
@@ -176,5 +176,5 @@ class OrcaPlanner:
         v, w, traj = track(ctx.pose, u, ctx.v, ctx.w, robot, ctx.dt, p.orca_turn_time,
                            p.horizon_steps, lines)
         vd = dynamic_window(ctx.v, ctx.w, robot, ctx.dt)
-        return T.Plan(v=v, w=w, trajectory=traj, mode=T.DRIVING, vd=vd, n_samples=1,
-                      n_admissible=1)
+        return plan_types.Plan(v=v, w=w, trajectory=traj, mode=plan_types.DRIVING, vd=vd,
+                               n_samples=1, n_admissible=1)

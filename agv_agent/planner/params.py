@@ -67,6 +67,9 @@ class PlannerParams:
     yield_margin: float = 0.15       # extra gap a lower-priority AGV keeps to a higher one [m]
     prioritised_regions: bool = True # keep clear of a lower AGV's braking region only (it keeps
                                      #   clear of our whole reachable one); False: both whole
+    least_bad_tol: float = 0.005     # no sample clear of a neighbour: keep those within this
+                                     #   of the best separation (granted anew each cycle) [m]
+    approach_tol: float = 0.001      # inside the margin, how much closer a sample may get [m]
 
     # --- priority rules (improved planner) -----------------------------------------------------
     crossing_lookahead: float = 3.0  # both AGVs within this path distance of the crossing [m]

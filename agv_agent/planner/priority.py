@@ -23,14 +23,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from agv_agent.mapping.grid import DistanceField
-from agv_agent.planner import types as T
+from agv_agent.planner import types as plan_types
 from agv_agent.planner.critics import field_lookup
 from agv_agent.planner.navigation import NavigationFunction
 from agv_agent.planner.params import PlannerParams
 from agv_agent.planner.room import polyline_distance, room_target
 from agv_agent.robot import RobotParams, wrap_angle
 
-PASSIVE = (T.ARRIVED, T.STOPPED)   # neighbours in these modes are not going anywhere
+PASSIVE = (plan_types.ARRIVED, plan_types.STOPPED)   # neighbours in these modes go nowhere
 
 
 def goes_first(prio_a: int, id_a: str, prio_b: int, id_b: str) -> bool:
@@ -70,7 +70,7 @@ def point_segment_distance(p, a, b) -> float:
 class Decision:
     """What the rules ask of this cycle: a mode, a speed cap, optionally a temporary goal."""
 
-    mode: str = T.DRIVING
+    mode: str = plan_types.DRIVING
     v_cap: float = math.inf
     goal: np.ndarray | None = None
     hold: bool = False            # stand still (waiting at the retreat spot)
@@ -110,7 +110,7 @@ class PriorityRules:
         self.guide = None                  # our own navigation function, this cycle's
 
     # ------------------------------------------------------------------ helpers
-    def higher(self, ctx: T.PlanContext):
+    def higher(self, ctx: plan_types.PlanContext):
         """Neighbours in range that go before us and are still on their way."""
         for nb in ctx.neighbours:
             if nb.mode in PASSIVE or self.cooldown.get(nb.id, -math.inf) > ctx.t:
@@ -239,7 +239,7 @@ class PriorityRules:
                            gap=self.p.make_way_gap, reach=self.p.retreat_search)
 
     # ------------------------------------------------------------------ the rules
-    def decide(self, ctx: T.PlanContext, guide=None) -> Decision:
+    def decide(self, ctx: plan_types.PlanContext, guide=None) -> Decision:
         """This cycle's decision. `guide`: our own navigation function (its path tells where
         we head better than our heading does, e.g. while we still face off it)."""
         self.guide = guide
@@ -384,7 +384,8 @@ class PriorityRules:
             self.retreat = None
             return None
         if r.target is None:
-            return Decision(mode=T.YIELDING, v_cap=0.0, hold=abs(ctx.v) < 0.05, rank=r.rank)
+            return Decision(mode=plan_types.YIELDING, v_cap=0.0, hold=abs(ctx.v) < 0.05,
+                            rank=r.rank)
         return self._drive_out(ctx, r)
 
     def _drive_out(self, ctx, move) -> Decision:
@@ -393,11 +394,12 @@ class PriorityRules:
         d = math.hypot(move.target[0] - ctx.pose[0], move.target[1] - ctx.pose[1])
         if move.waiting or d <= self.robot.goal_tolerance:
             move.waiting = True
-            return Decision(mode=T.YIELDING, v_cap=0.0, goal=move.target,
+            return Decision(mode=plan_types.YIELDING, v_cap=0.0, goal=move.target,
                             hold=abs(ctx.v) < 0.05, rank=move.rank)
         err = wrap_angle(math.atan2(move.target[1] - ctx.pose[1], move.target[0] - ctx.pose[0])
                          - ctx.pose[2])
-        return Decision(mode=T.RETREATING, v_cap=self.robot.v_max * max(math.cos(err), 0.0),
+        cap = self.robot.v_max * max(math.cos(err), 0.0)
+        return Decision(mode=plan_types.RETREATING, v_cap=cap,
                         goal=move.target, rank=move.rank)
 
     def own_direction(self, ctx) -> float:
@@ -457,5 +459,5 @@ class PriorityRules:
             if k not in active:
                 del self.yield_since[k]
         if active:
-            return Decision(mode=T.YIELDING, v_cap=cap)
+            return Decision(mode=plan_types.YIELDING, v_cap=cap)
         return Decision()

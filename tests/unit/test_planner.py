@@ -8,7 +8,7 @@ import pytest
 
 from agv_agent.mapping.grid import DistanceField
 from agv_agent.planner import PlannerParams, make_planner
-from agv_agent.planner import types as T
+from agv_agent.planner import types as plan_types
 from agv_agent.planner.critics import Candidates, Critic
 from agv_agent.planner.dwa import DwaCore
 from agv_agent.planner.multi_agv import HideCritic, ReachRegion, hide_value
@@ -30,12 +30,13 @@ EMPTY = field_of([])
 
 
 def ctx_at(pose, v=0.0, w=0.0, goal=(8.0, 0.0), field=EMPTY, **kw):
-    return T.PlanContext(pose=np.asarray(pose, dtype=float), v=v, w=w,
+    return plan_types.PlanContext(pose=np.asarray(pose, dtype=float), v=v, w=w,
                          goal=np.asarray(goal, dtype=float), field=field, **kw)
 
 
-def neighbour(pose, v=0.0, w=0.0, prio=1, nid="b", goal=(0.0, 0.0), age=0.1, mode=T.DRIVING):
-    return T.NeighbourState(nid, tuple(pose), v, w, dynamic_window(v, w, ROBOT, 0.1),
+def neighbour(pose, v=0.0, w=0.0, prio=1, nid="b", goal=(0.0, 0.0), age=0.1,
+              mode=plan_types.DRIVING):
+    return plan_types.NeighbourState(nid, tuple(pose), v, w, dynamic_window(v, w, ROBOT, 0.1),
                             ROBOT.radius, prio, mode, goal, age)
 
 
@@ -223,14 +224,14 @@ def test_crossing_lower_priority_yields_higher_drives():
     ctx_high = ctx_at(b["pose"], v=0.6, goal=(5, 0), agent_id="high", priority=2, field=cross,
                       neighbours=[neighbour(a["pose"], v=0.6, prio=1, nid="low", goal=(0, 5))])
     p_low, p_high = low.plan(ctx_low), high.plan(ctx_high)
-    assert p_low.mode == T.YIELDING and p_high.mode == T.DRIVING
+    assert p_low.mode == plan_types.YIELDING and p_high.mode == plan_types.DRIVING
     cap = low.rules.decide(ctx_low).v_cap     # stops short of the crossing: v^2/2a <= s - gap
     assert cap < math.sqrt(2 * PlannerParams().yield_decel * 2.0)
     assert high.rules.decide(ctx_high).v_cap == math.inf
     # once the higher one is past the crossing, the lower one resumes
     ctx_low.neighbours = [neighbour((1.5, 0.0, 0.0), v=0.6, prio=2, nid="high", goal=(5, 0))]
     ctx_low.t = 1.0
-    assert low.plan(ctx_low).mode == T.DRIVING
+    assert low.plan(ctx_low).mode == plan_types.DRIVING
 
 
 def test_on_open_ground_nobody_waits_at_a_crossing():
@@ -238,7 +239,7 @@ def test_on_open_ground_nobody_waits_at_a_crossing():
     rule is for junctions too narrow for that (the paper's 'terrain limits')."""
     me = ctx_at((0.0, -2.0, math.pi / 2), v=0.6, goal=(0, 5), agent_id="low", priority=1,
                 neighbours=[neighbour((-2.0, 0.0, 0.0), v=0.6, prio=2, nid="high", goal=(5, 0))])
-    assert make_planner("improved").plan(me).mode == T.DRIVING
+    assert make_planner("improved").plan(me).mode == plan_types.DRIVING
 
 
 def corridor_field():
@@ -252,24 +253,24 @@ def test_head_on_in_single_lane_lower_retreats_higher_continues():
     rules_low = PriorityRules(PlannerParams(), r)
     low = ctx_at((3.0, 0.0, 0.0), v=0.5, goal=(9, 0), field=fld, agent_id="low", priority=1,
                  neighbours=[neighbour((5.5, 0.0, math.pi), v=0.5, prio=2, nid="high")])
-    low.neighbours = [T.NeighbourState("high", (5.5, 0.0, math.pi), 0.5, 0.0,
-                                       dynamic_window(0.5, 0, r, 0.1), 0.45, 2, T.DRIVING,
+    low.neighbours = [plan_types.NeighbourState("high", (5.5, 0.0, math.pi), 0.5, 0.0,
+                                       dynamic_window(0.5, 0, r, 0.1), 0.45, 2, plan_types.DRIVING,
                                        (-1.0, 0.0), 0.1)]
     dec = rules_low.decide(low)
-    assert dec.mode == T.RETREATING
+    assert dec.mode == plan_types.RETREATING
     assert dec.goal[0] < 1.0 - 0.45                   # out of the corridor (it starts at x=1)
     rules_high = PriorityRules(PlannerParams(), r)
     high = ctx_at((5.5, 0.0, math.pi), v=0.5, goal=(-1, 0), field=fld, agent_id="high",
-                  priority=2, neighbours=[T.NeighbourState(
+                  priority=2, neighbours=[plan_types.NeighbourState(
                       "low", (3.0, 0.0, 0.0), 0.5, 0.0, dynamic_window(0.5, 0, r, 0.1), 0.45, 1,
-                      T.DRIVING, (9.0, 0.0), 0.1)])
-    assert rules_high.decide(high).mode == T.DRIVING
+                      plan_types.DRIVING, (9.0, 0.0), 0.1)])
+    assert rules_high.decide(high).mode == plan_types.DRIVING
     # a wide corridor (small robots pass side by side) is no single-lane conflict
     small = PriorityRules(PlannerParams(), ROBOT)
     assert small.decide(ctx_at((3.0, 0.0, 0.0), v=0.5, goal=(9, 0), field=fld, agent_id="low",
                                priority=1, neighbours=[neighbour(
                                    (5.5, 0.0, math.pi), v=0.5, prio=2, nid="high")])).mode \
-        != T.RETREATING
+        != plan_types.RETREATING
 
 
 def lane_with_a_bay():
@@ -289,27 +290,27 @@ def test_lower_agv_steps_out_of_a_blocked_higher_agvs_lane_and_waits_until_it_pa
     ctx = ctx_at((0.6, 0.05, math.pi), goal=(-3.0, 0.0), agent_id="low", priority=1,
                  neighbours=[high], field=lane)
     dec = rules.decide(ctx)
-    assert dec.mode == T.RETREATING and dec.goal is not None
+    assert dec.mode == plan_types.RETREATING and dec.goal is not None
     assert 1.2 < dec.goal[0] < 2.2 and dec.goal[1] > 0.5   # in the bay, out of the way
     assert dec.rank == (2, "high")                       # acting with the higher's precedence
     # at the spot it waits, also once it is out of the lane, until the higher one is past it
     ctx.pose = np.array([dec.goal[0], dec.goal[1], -math.pi / 2])
-    assert rules.decide(ctx).mode == T.YIELDING
+    assert rules.decide(ctx).mode == plan_types.YIELDING
     ctx.neighbours = [neighbour((dec.goal[0] + 0.8, 0.0, 0.0), v=0.5, prio=2, nid="high",
                                 goal=(5.0, 0.0))]
     ctx.t = 3.0
-    assert rules.decide(ctx).mode == T.DRIVING
+    assert rules.decide(ctx).mode == plan_types.DRIVING
     # the higher AGV never makes way for the lower one
     top = PriorityRules(PlannerParams(), ROBOT)
     assert top.decide(ctx_at((0.0, 0.0, 0.0), goal=(5, 0), agent_id="high", priority=2,
                              neighbours=[neighbour((0.6, 0.05, math.pi), prio=1, nid="low")],
-                             field=lane)).mode == T.DRIVING
+                             field=lane)).mode == plan_types.DRIVING
     # a higher AGV driving along (not blocked) is no reason to make way: behind it, say
     fresh = PriorityRules(PlannerParams(), ROBOT)
     moving = neighbour((0.0, 0.0, 0.0), v=0.6, prio=2, nid="high", goal=(5.0, 0.0))
     assert fresh.decide(ctx_at((-1.0, 0.05, 0.0), goal=(4.0, 0.0), agent_id="low",
                                priority=1, neighbours=[moving], field=lane)).mode \
-        != T.RETREATING
+        != plan_types.RETREATING
 
 
 def test_in_the_open_a_blocked_higher_agv_goes_round_and_nobody_steps_aside():
@@ -317,7 +318,7 @@ def test_in_the_open_a_blocked_higher_agv_goes_round_and_nobody_steps_aside():
     high = neighbour((0.0, 0.0, 0.0), v=0.0, prio=2, nid="high", goal=(5.0, 0.0))
     ctx = ctx_at((0.6, 0.05, math.pi), goal=(-5.0, 0.0), agent_id="low", priority=1,
                  neighbours=[high])
-    assert rules.decide(ctx).mode == T.DRIVING
+    assert rules.decide(ctx).mode == plan_types.DRIVING
 
 
 def test_lower_agv_keeps_the_yield_margin_from_a_higher_one():
@@ -334,8 +335,8 @@ def test_lower_agv_keeps_the_yield_margin_from_a_higher_one():
     gap = 2 * ROBOT.radius + p.agv_margin + 0.5 * p.yield_margin
     nb_pose = (0.5 + gap, 0.0, math.pi)
     for prio, illegal in ((0, False), (2, True)):
-        nb = T.NeighbourState("n", nb_pose, 0.0, 0.0, (0.0, 0.0, 0.0, 0.0), ROBOT.radius,
-                              prio, T.DRIVING, (9.0, 9.0), 0.0)
+        nb = plan_types.NeighbourState("n", nb_pose, 0.0, 0.0, (0.0, 0.0, 0.0, 0.0), ROBOT.radius,
+                              prio, plan_types.DRIVING, (9.0, 9.0), 0.0)
         ctx = ctx_at((0.0, 0.0, 0.0), agent_id="me", priority=1, neighbours=[nb])
         crit.prepare(ctx, cand)
         assert crit.illegal(ctx, cand)["agv_reach"].tolist() == [illegal, False]
@@ -377,7 +378,8 @@ def test_stops_at_the_goal_without_orbiting(kind):
     goal = (3.0, 0.0)
     end, path, turned, modes = drive_alone(make_planner(kind), (0.0, 0.0, math.pi / 2), goal)
     assert math.hypot(end[0] - goal[0], end[1] - goal[1]) <= ROBOT.goal_tolerance
-    assert modes[-1] == T.ARRIVED and modes[-20:] == [T.ARRIVED] * 20   # stays stopped
+    # stays stopped
+    assert modes[-1] == plan_types.ARRIVED and modes[-20:] == [plan_types.ARRIVED] * 20
     assert path < 1.6 * 3.0                                              # no loop around it
     assert turned < 1.5 * math.pi
 
@@ -449,8 +451,8 @@ def test_too_close_to_a_stopped_agv_no_sample_creeps_towards_it():
     gap = 0.015
     # the neighbour turns in place at the origin; we are beside it, heading past it but
     # slightly towards it (1.2 rad off the bearing to it, as in the run)
-    nb = T.NeighbourState("high", (0.0, 0.0, 1.5), 0.0, 0.3, (0.0, 0.1, 0.0, 0.6),
-                          ROBOT.radius, 6, T.DRIVING, (9.0, 9.0), 0.1)
+    nb = plan_types.NeighbourState("high", (0.0, 0.0, 1.5), 0.0, 0.3, (0.0, 0.1, 0.0, 0.6),
+                          ROBOT.radius, 6, plan_types.DRIVING, (9.0, 9.0), 0.1)
     d = 2 * ROBOT.radius + gap
     bearing_to_nb = math.pi                      # we sit on the +x axis
     pose = np.array([d, 0.0, bearing_to_nb - 1.2])
@@ -480,7 +482,7 @@ def test_navigation_refreshes_are_spread_over_the_fleet_by_agent():
     offsets = []
     for agent in ("agv1", "agv2", "agv3", "agv1"):
         planner = make_planner("improved", PlannerParams())
-        ctx = T.PlanContext(pose=np.array([0.5, 1.5, 0.0]), v=0.0, w=0.0,
+        ctx = plan_types.PlanContext(pose=np.array([0.5, 1.5, 0.0]), v=0.0, w=0.0,
                             goal=np.array([4.0, 1.5]), field=fields[0], t=0.0, dt=0.1,
                             agent_id=agent)
         planner.plan(ctx)
@@ -496,8 +498,8 @@ def test_inside_a_stale_neighbours_region_no_sample_drives_at_it():
     from agv_agent.planner.multi_agv import ReachRegionCritic
     p = PlannerParams()
     crit = ReachRegionCritic(ROBOT, p.reach_time, p.agv_margin, p.stale_after_s, p.yield_margin)
-    nb = T.NeighbourState("other", (0.0, 0.0, 0.0), 0.0, 0.3, (0.0, 0.1, -0.3, 0.6),
-                          ROBOT.radius, 6, T.RETREATING, (9.0, 9.0), 0.9)
+    nb = plan_types.NeighbourState("other", (0.0, 0.0, 0.0), 0.0, 0.3, (0.0, 0.1, -0.3, 0.6),
+                          ROBOT.radius, 6, plan_types.RETREATING, (9.0, 9.0), 0.9)
     pose = np.array([0.8, 0.0, math.pi])            # 0.4 m gap, facing the neighbour
     v, w = np.array([0.4, 0.2, 0.0, 0.2]), np.array([0.0, 0.0, 0.0, 3.0])
     cand = Candidates(v, w, rollout(pose, v, w, 0.1, 30), 0.1)
@@ -553,8 +555,8 @@ def test_the_path_goes_round_an_agv_stopped_for_good():
     nav.update(EMPTY, (8.0, 0.0), 0.0)
     free = nav.carrot(pose)
     assert abs(free[1]) < 0.06 and free[0] > 2.5       # straight on (a cell centre, 0.1 m grid)
-    dead = neighbour((2.0, 0.0, 0.0), mode=T.STOPPED)
-    live = neighbour((2.0, 0.0, 0.0), v=0.5, mode=T.DRIVING, nid="c")
+    dead = neighbour((2.0, 0.0, 0.0), mode=plan_types.STOPPED)
+    live = neighbour((2.0, 0.0, 0.0), v=0.5, mode=plan_types.DRIVING, nid="c")
     ctx = ctx_at(pose, neighbours=[dead, live])
     assert standing_discs(ctx).tolist() == [[2.0, 0.0, ROBOT.radius]]
     nav.update(EMPTY, (8.0, 0.0), 0.1, standing_discs(ctx))        # well within refresh_s
@@ -585,7 +587,7 @@ def test_a_state_older_than_stale_forget_is_no_ghost():
     p = PlannerParams()
     me = dict(pose=(0.0, -2.0, math.pi / 2), v=0.6, goal=(0, 5), agent_id="low", priority=1)
     crossing = dict(pose=(-2.0, 0.0, 0.0), v=0.6, prio=2, nid="high", goal=(5, 0))
-    for age, mode in ((0.1, T.YIELDING), (p.stale_forget_s + 0.1, T.DRIVING)):
+    for age, mode in ((0.1, plan_types.YIELDING), (p.stale_forget_s + 0.1, plan_types.DRIVING)):
         plan = make_planner("improved").plan(
             ctx_at(**me, field=narrow_crossroad(), neighbours=[neighbour(**crossing, age=age)]))
         assert plan.mode == mode, age
@@ -608,7 +610,7 @@ def test_the_lane_of_a_higher_agv_near_its_goal_runs_to_that_goal():
     rules = PriorityRules(PlannerParams(), ROBOT)
     dec = rules.decide(ctx_at(low_pose, goal=(-5.0, 5.0), agent_id="low", priority=1,
                               neighbours=[high]))
-    assert dec.mode == T.RETREATING and dec.goal is not None
+    assert dec.mode == plan_types.RETREATING and dec.goal is not None
     # the spot it drives to is clear of the higher AGV's way to its goal (its path on the
     # 0.1 m navigation grid, within a cell of the straight segment here)
     from agv_agent.planner.priority import point_segment_distance
@@ -617,4 +619,4 @@ def test_the_lane_of_a_higher_agv_near_its_goal_runs_to_that_goal():
     # beyond the goal (the lower AGV parked at its own, next in the column) nothing to do
     past = ctx_at((0.5, 1.6, 0.0), goal=(0.5, 1.6), agent_id="low", priority=1,
                   neighbours=[high])
-    assert PriorityRules(PlannerParams(), ROBOT).decide(past).mode == T.DRIVING
+    assert PriorityRules(PlannerParams(), ROBOT).decide(past).mode == plan_types.DRIVING
