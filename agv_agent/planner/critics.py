@@ -54,6 +54,10 @@ class Critic:
         """When no sample is legal, which way to turn while braking (larger is better)."""
         return None
 
+    def turn_preference(self, ctx: PlanContext, cand: Candidates) -> np.ndarray | None:
+        """When only turning on the spot is legal, which way to face (larger is better)."""
+        return None
+
     def escape(self, ctx: PlanContext, cand: Candidates) -> np.ndarray | None:
         """Where the AGV must first get out of (deep in an obstacle's margin, say): a
         per-sample preference the core picks by instead of the scores; None otherwise."""
@@ -156,9 +160,12 @@ class ObstacleCritic(Critic):
     def __init__(self, scale: float, robot: RobotParams, cap: float, margin: float,
                  recovery_steps: int, mode: str = "arc", arc_step: float = 0.1,
                  extra_discs=None, brake_share: float = 1.0, reaction_s: float = 0.0,
-                 margin_min: float | None = None):
+                 margin_min: float | None = None, margin_min_own_map: float | None = None):
         super().__init__(scale)
         self.margin_min = margin if margin_min is None else min(margin_min, margin)
+        self.margin_min_own_map = self.margin_min if margin_min_own_map is None else \
+            min(margin_min_own_map, margin)
+        self.rest_margin = self.margin_min
         self.brake_share = brake_share
         self.reaction_s = reaction_s
         # extra_discs(ctx) -> (N, 3) [x, y, radius]: more obstacles on the arcs (the improved
@@ -178,9 +185,13 @@ class ObstacleCritic(Critic):
         (tracking, odometry); crawling it holds its line, and a one-lane aisle with 10 cm to
         spare a side has no room for 5 cm of margin and 3.5 cm of map doubt together."""
         share = np.clip(np.abs(v) / self.robot.v_max, 0.0, 1.0)
-        return self.margin_min + (self.margin - self.margin_min) * share
+        return self.rest_margin + (self.margin - self.rest_margin) * share
 
     def prepare(self, ctx, cand):
+        # an exact floor plan is absolute and the pose belief is not; the AGV's own map was
+        # built from that same belief, so most of its error is shared with the map's
+        own_map = getattr(ctx.field, "error", None) is None     # (a floor plan states its error)
+        self.rest_margin = self.margin_min_own_map if own_map else self.margin_min
         margin = self.margins(cand.v)                                   # (S,)
         inflate = self.robot.radius + margin
         # The field measures to the nearest occupied cell *centre*; the obstacle may fill that
@@ -256,6 +267,12 @@ class ObstacleCritic(Critic):
         k = max(1, min(self.gap_steps.shape[1], int(round(1.0 / cand.dt))))
         gain = np.clip(self.gap_steps[:, k - 1] - self.gap_now, -0.5, 0.5)
         return self.dist + 0.1 * gain + 0.1 * np.maximum(self.dip, -0.5)
+
+    def turn_preference(self, ctx, cand):
+        """Turning on the spot: the free way, where a way that dips 2 cm towards something
+        counts as 0.4 m less free (facing the way that only just missed a stopped AGV, no
+        forward sample was legal from there, and the AGV held that heading)."""
+        return self.dist + 20.0 * np.maximum(self.dip, -0.1)
 
     def escape(self, ctx, cand):
         """Pushed in below the margin's floor: the samples that gain the most clearance

@@ -80,12 +80,15 @@ class DwaCore:
                 rank = escape
             elif float(np.abs(v[ok]).max()) < 0.02:
                 # nothing admissible but turning on the spot (hemmed in, or pushed into the
-                # margin): face the freest way, whatever heading thinks of it, so that the
-                # next cycles can drive out. Turning to face the path held an AGV against
-                # the corner it had cut (one-lane aisle exit)
-                pref = self.brake_preference(ctx, cand)
+                # margin): face a free way, so that the next cycles can drive out; turning
+                # to face the path alone held an AGV against the corner it had cut
+                pref = self.preference(ctx, cand, "turn_preference")
                 if pref is not None:
-                    rank = pref
+                    # of the nearly freest ways, the one the scores like best (towards the
+                    # path): the freest alone was often straight back, out of a crowd, and
+                    # the AGV spun round and back again when the crowd let it go
+                    best = float(pref[ok].max())
+                    rank = np.where(pref >= best - 0.2 * abs(best), total, -np.inf)
             i = int(np.argmax(np.where(ok, rank, -np.inf)))
             cmd_v, cmd_w, path = float(v[i]), float(w[i]), traj[i]
         else:
@@ -106,11 +109,15 @@ class DwaCore:
         return None
 
     def brake_preference(self, ctx, cand) -> np.ndarray | None:
-        """The critics' say on where to turn when little or nothing may drive (larger is
-        better), summed; None when no critic has one."""
+        """The critics' say on where to turn when nothing may drive (larger is better),
+        summed; None when no critic has one."""
+        return self.preference(ctx, cand, "brake_preference")
+
+    def preference(self, ctx, cand, hook: str) -> np.ndarray | None:
+        """The critics' `hook` preferences summed; None when no critic has one."""
         pref = None
         for c in self.critics:
-            p = c.brake_preference(ctx, cand)
+            p = getattr(c, hook)(ctx, cand)
             if p is not None:
                 pref = p if pref is None else pref + p
         return pref

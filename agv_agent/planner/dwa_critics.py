@@ -26,7 +26,8 @@ class CriticSpec:
 def _dist(p, robot, weight, agv_discs):
     return ObstacleCritic(weight, robot, p.dist_cap, p.safety_margin, p.recovery_horizon_steps,
                           p.dist_mode, extra_discs=agv_discs, brake_share=p.brake_share,
-                          reaction_s=p.brake_reaction_s, margin_min=p.safety_margin_min)
+                          reaction_s=p.brake_reaction_s, margin_min=p.safety_margin_min,
+                          margin_min_own_map=p.safety_margin_min_own_map)
 
 
 CRITICS = {

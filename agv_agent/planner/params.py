@@ -45,7 +45,9 @@ class PlannerParams:
 
     # --- obstacles ----------------------------------------------------------------------------
     safety_margin: float = 0.05      # extra clearance kept from map obstacles at full speed...
-    safety_margin_min: float = 0.03  #   ...shrinking with the speed to this at rest [m]
+    safety_margin_min: float = 0.03  #   ...shrinking with the speed to this at rest on the
+                                     #   floor plan (it covers the pose belief's error) [m]...
+    safety_margin_min_own_map: float = 0.015  # ...and on the AGV's own camera map [m]
     brake_share: float = 0.75        # eq 11 counts on this share of the braking deceleration...
     brake_reaction_s: float = 0.2    # ...after driving on for this long [s]
 
