@@ -36,7 +36,8 @@ def unicycle_command(u, theta: float, v_now: float, w_now: float, robot: RobotPa
 def _command(u, theta, v_now, w_now, robot, dt, turn_time, rows):
     v_lo, v_hi, w_lo, w_hi = dynamic_window(v_now, w_now, robot, dt)
     speed = math.hypot(u[0], u[1])
-    if speed < 1e-6:
+    # RVO2 can return NaN for a degenerate set of lines: that is no velocity, so brake
+    if not math.isfinite(speed) or speed < 1e-6:
         v, w = 0.0, 0.0
     else:
         alpha = wrap_angle(math.atan2(u[1], u[0]) - theta)
@@ -76,7 +77,7 @@ def speed_within(rows, theta: float, v_lo: float, v_top: float) -> float:
     cands = [v_lo, v_top] + [(c1 - c2) / (k1 - k2) for i, (c1, k1) in enumerate(ks)
                              for c2, k2 in ks[i + 1:] if abs(k1 - k2) > 1e-12]
     cands = [t for t in cands if v_lo <= t <= v_top]
-    return min(cands, key=lambda t: (worst(t), -t))
+    return min(cands, key=lambda t: (worst(t), -t)) if cands else v_lo
 
 
 def track(pose, u, v_now: float, w_now: float, robot: RobotParams, dt: float,

@@ -68,6 +68,14 @@ def test_the_speed_along_the_heading_keeps_to_the_orca_half_planes():
     # a cap below the window's lowest speed (a fast AGV told to stop) is the hardest brake,
     # not an error: the in-process crossings suite crashed on it
     assert speed_within(rows2, 0.0, 0.5, 0.1) == pytest.approx(0.5)
+    assert speed_within(rows2, 0.0, 0.5, math.nan) == pytest.approx(0.5)
+
+
+def test_a_nan_velocity_from_rvo2_brakes_instead_of_crashing_the_agent():
+    v, w = unicycle_command((math.nan, 0.3), 0.0, 0.6, 0.2, ROBOT, 0.1, 0.4,
+                            lines=[(0.0, 1.0, 0.2, 0.0)])
+    assert math.isfinite(v) and math.isfinite(w)
+    assert v <= 0.6 and w == pytest.approx(0.0, abs=0.3)      # braking, not turning at random
 
 
 def test_floor_plan_polygons_hold_the_obstacles_and_run_counter_clockwise():
