@@ -49,7 +49,6 @@ class InProcessFleet:
             self.brains[a.id] = AgentBrain(cfg)
             self.links[a.id] = LinkLayer(a.id, int(cfg["world"]["seed"]),
                                          v_max=float(cfg["agent"]["robot"]["v_max"]))
-        self.last_states: dict[str, dict] = {}
 
     def _event(self, e: Event) -> None:
         self.builder.feed("events", _wire("events", {"tick": self.sim.tick, "t": e.t,

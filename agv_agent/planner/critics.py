@@ -260,11 +260,16 @@ class ObstacleCritic(Critic):
     def score(self, ctx, cand):
         return self.dist
 
+    @staticmethod
+    def second(cand) -> int:
+        """Rollout steps in one second (at least one, at most the horizon)."""
+        return max(1, min(cand.traj.shape[1], int(round(1.0 / cand.dt))))
+
     def brake_preference(self, ctx, cand):
         """The free way; of equally free ones, the way that gains clearance within a second
         and never comes closer to the map or a sensed AGV in its first metre (ties otherwise
         went to the first sample: the sharpest turn, or the way that only just missed)."""
-        k = max(1, min(self.gap_steps.shape[1], int(round(1.0 / cand.dt))))
+        k = self.second(cand)
         gain = np.clip(self.gap_steps[:, k - 1] - self.gap_now, -0.5, 0.5)
         return self.dist + 0.1 * gain + 0.1 * np.maximum(self.dip, -0.5)
 
@@ -280,7 +285,7 @@ class ObstacleCritic(Critic):
         pressed against, and it took 13 s to crawl out (paper-random, camera map)."""
         if not np.any(self.deep[np.abs(cand.v) < 1e-9]) and not self.deep.all():
             return None
-        k = max(1, min(self.per_step.shape[1], int(round(1.0 / cand.dt))))
+        k = self.second(cand)
         return self.per_step[:, k - 1] - self.here
 
     def illegal(self, ctx, cand):
@@ -297,7 +302,7 @@ class ObstacleCritic(Critic):
             # pushed in below the floor: nothing that comes closer in the period it acts for,
             # nor more than 2 mm within a second. Eq 11 alone let a crawling AGV (1 cm/s, its
             # braking distance nil) follow the 2 mm slack a cycle into a rack.
-            k = max(1, min(self.per_step.shape[1], int(round(1.0 / cand.dt))))
+            k = self.second(cand)
             out["sinking"] = self.deep & ((self.per_step[:, 0] < self.here - 1e-4) | (
                 self.per_step[:, :k].min(axis=1) < self.limit))
         return out
