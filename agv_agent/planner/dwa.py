@@ -224,7 +224,11 @@ class DwaPlanner:
         after a constant turn rate, so from far off it only ever turns as fast as closes the
         error over that time: 45 degrees took the AGV 7 s."""
         err = self.path_error(ctx, aim, guide)
-        if err is None or not self.way_free(ctx, ctx.pose[2] + err):
+        # only the way up to the goal need be free: an AGV 16 cm short of a goal beside a
+        # parked one never turned to face it, since 60 cm on ran into the parked one, and
+        # it stood there to the end (crossings doorway-4-0)
+        length = min(0.6, max(0.15, goal_distance(ctx)))
+        if err is None or not self.way_free(ctx, ctx.pose[2] + err, length):
             self.turning = False
             return None
         if abs(ctx.v) > self.p.turn_in_place_speed:     # under way: the DWA curves onto it

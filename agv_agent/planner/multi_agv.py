@@ -179,7 +179,7 @@ class ReachRegionCritic(Critic):
                  stale_after_s: float, yield_margin: float = 0.0,
                  stale_forget_s: float = 3.0, prioritised: bool = True,
                  brake_share: float = 0.75, least_bad_tol: float = 0.005,
-                 approach_tol: float = 0.001):
+                 approach_tol: float = 0.001, rest_speed: float = 0.02):
         super().__init__(0.0)
         self.prioritised = prioritised
         self.brake_share = brake_share
@@ -191,6 +191,7 @@ class ReachRegionCritic(Critic):
         self.stale_forget_s = stale_forget_s
         self.least_bad_tol = least_bad_tol
         self.approach_tol = approach_tol
+        self.rest_speed = rest_speed
         self.mask = None
 
     def prepare(self, ctx, cand: Candidates):
@@ -239,7 +240,14 @@ class ReachRegionCritic(Critic):
                 # AGV that sped up along its least-bad way ran into one (cross-4, seed 1)
                 braking = cand.v <= float(cand.v.min()) + 1e-9
                 floor_best = float(depth[braking].min())
-                bad |= ~braking | (depth > floor_best + self.least_bad_tol)
+                allowed = braking & (depth <= floor_best + self.least_bad_tol)
+                if float(cand.v.min()) < self.rest_speed and abs(nb.v) < self.rest_speed:
+                    # both stand: braking is standing still, and least-bad alone held both
+                    # for good (warehouse-16 seed 2: two AGVs 2 cm apart turned on the spot
+                    # for 100 s). Driving straight away from where the other stands never
+                    # closes on it, and ends the stand-off.
+                    allowed |= self.moving_away(cand, nb, d_s, self.approach_tol)
+                bad |= ~allowed
                 # ... and closer than the bare margin, never towards where it is now: the
                 # tolerance above is granted anew each cycle relative to the best sample, so
                 # a blocked AGV crept sideways into a stopped one by ~3 mm/s until they
@@ -258,6 +266,14 @@ class ReachRegionCritic(Critic):
             else:
                 bad |= depth > 0.0
         self.mask = bad
+
+    @staticmethod
+    def moving_away(cand: Candidates, nb: NeighbourState, d_s: float, tol: float) -> np.ndarray:
+        """Samples that end at least a centimetre farther from nb's position than the AGV is
+        now and on the way never come closer to it than `tol` (a curve that turns away first
+        comes a hair closer)."""
+        d = np.hypot(cand.traj[:, :, 0] - nb.pose[0], cand.traj[:, :, 1] - nb.pose[1])
+        return (d.min(axis=1) >= d_s - tol) & (d[:, -1] > d_s + 0.01)
 
     def illegal(self, ctx, cand):
         return {self.name: self.mask}

@@ -63,10 +63,10 @@ class PlannerParams:
 
     # --- other AGVs (improved planner) ---------------------------------------------------------
     reach_time: float = 1.0          # "next interval" of the neighbour's reachable region [s]
-    agv_margin: float = 0.05         # extra gap kept to the inflated reachable region [m]
+    agv_margin: float = 0.065        # extra gap kept to the inflated reachable region [m]
     stale_after_s: float = 0.5       # older neighbour info -> full-disc region at max speed [s]
     stale_forget_s: float = 3.0      # older neighbour info gives no hard region any more [s]
-    yield_margin: float = 0.15       # extra gap a lower-priority AGV keeps to a higher one [m]
+    yield_margin: float = 0.135      # extra gap a lower-priority AGV keeps to a higher one [m]
     prioritised_regions: bool = True # keep clear of a lower AGV's braking region only (it keeps
                                      #   clear of our whole reachable one); False: both whole
     least_bad_tol: float = 0.005     # no sample clear of a neighbour: keep those within this

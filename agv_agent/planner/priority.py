@@ -45,12 +45,14 @@ def ahead_of(a: tuple[int, str], b: tuple[int, str]) -> bool:
 
 def half_width(field: DistanceField, pts: np.ndarray, normal, reach: float = 1.5) -> np.ndarray:
     """Largest obstacle clearance on the free cross-section through each point (M, 2) along
-    `normal`: about half the local corridor width; 0 where the point itself is occupied."""
+    `normal` (one (2,) for all, or one per point (M, 2)): about half the local corridor
+    width; 0 where the point itself is occupied."""
     step = field.resolution
     n = int(math.ceil(reach / step))
     offs = np.arange(-n, n + 1) * step
-    px = pts[:, 0:1] + offs[None, :] * normal[0]
-    py = pts[:, 1:2] + offs[None, :] * normal[1]
+    normal = np.asarray(normal, dtype=float).reshape(-1, 2)
+    px = pts[:, 0:1] + offs[None, :] * normal[:, 0:1]
+    py = pts[:, 1:2] + offs[None, :] * normal[:, 1:2]
     d = field_lookup(field, px, py)
     free = d > 0.0
     right = np.logical_and.accumulate(free[:, n:], axis=1)
@@ -148,15 +150,23 @@ class PriorityRules:
     def room_to_pass(self, ctx, nb) -> bool:
         """Could nb squeeze past us where we stand, on one side or the other (the free
         span beside our body, across its lane, fits its body with a gap)? In the open it
-        can, and goes round us; in a door or an aisle it cannot, and we must move."""
+        can, and goes round us; in a door or an aisle it cannot, and we must move. Other
+        AGVs standing there take the room as a wall does: two AGVs each with room beside them
+        on the map, one either side of a higher one's way, both stood in it for good
+        (warehouse-16 seed 3)."""
         th = self.lane_heading(nb)
         n = np.array([-math.sin(th), math.cos(th)])
         p = np.asarray(ctx.pose[:2], dtype=float)
         need = 2.0 * nb.radius + 2.0 * self.p.agv_margin + self.p.pass_margin
         s = np.arange(self.robot.radius, self.robot.radius + need + 0.11, 0.05)
+        others = [o for o in ctx.neighbours if o.id != nb.id and math.hypot(
+            o.pose[0] - p[0], o.pose[1] - p[1]) < self.robot.radius + need + o.radius + 0.2]
         for side in (1.0, -1.0):
             pts = p[None, :] + side * s[:, None] * n[None, :]
-            if np.all(field_lookup(ctx.field, pts[:, 0], pts[:, 1]) > 0.0):
+            if not np.all(field_lookup(ctx.field, pts[:, 0], pts[:, 1]) > 0.0):
+                continue
+            if all(np.all(np.hypot(pts[:, 0] - o.pose[0], pts[:, 1] - o.pose[1]) > o.radius)
+                   for o in others):
                 return True
         return False
 
@@ -169,7 +179,36 @@ class PriorityRules:
         to_nb = math.atan2(nb.pose[1] - ctx.pose[1], nb.pose[0] - ctx.pose[0])
         ahead = math.cos(wrap_angle(to_nb - th)) > 0.0
         i_ahead = math.cos(wrap_angle(to_nb + math.pi - thj)) > 0.0
-        return opposite and ahead and i_ahead and self.narrow_between(ctx, nb)
+        return opposite and ahead and i_ahead and self.narrow_between(ctx, nb) \
+            and self.lane_shared(ctx, nb, d)
+
+    def lane_shared(self, ctx, nb, d: float) -> bool:
+        """Do the two really meet in that narrow section? nb's way runs through where we stand,
+        our own path runs through where it stands, and the stretch of its way up to us has a
+        cross-section too narrow for both. From the headings and the straight segment alone,
+        an AGV waiting in a gap between two pillars, facing south while its way led west,
+        read as coming at one that drove north-west past the gap, which backed off and stood
+        12 s in the open (pillars-5-0)."""
+        p = np.asarray(ctx.pose[:2], dtype=float)
+        near = self.lane_half(nb)
+        way = self.way_of(ctx, nb)
+        gaps = np.hypot(way[:, 0] - p[0], way[:, 1] - p[1])
+        k = int(np.argmin(gaps))
+        if gaps[k] >= near:
+            return False                   # its way does not come to us
+        mine = None if self.guide is None else self.guide.path(ctx.pose, d + 1.0)
+        if mine is not None and len(mine) > 1 and \
+                polyline_distance(np.array(nb.pose[0]), np.array(nb.pose[1]), mine) >= near:
+            return False                   # our path does not lead to it
+        stretch = way[:k + 1]
+        if len(stretch) < 2:
+            return True
+        # the lane's direction at each point, over a few cells (grid paths zigzag)
+        i = np.arange(len(stretch))
+        run = stretch[np.minimum(i + 3, len(stretch) - 1)] - stretch[np.maximum(i - 3, 0)]
+        run /= np.maximum(np.hypot(run[:, 0], run[:, 1]), 1e-9)[:, None]
+        hw = half_width(ctx.field, stretch, np.stack([-run[:, 1], run[:, 0]], axis=1))
+        return bool(np.any(hw < self.robot.radius + nb.radius + self.p.pass_margin))
 
     def retreat_target(self, ctx, nb):
         """A free spot behind us, out of the narrow section and beside the other's way."""
