@@ -106,30 +106,44 @@ class HeadingCritic(Critic):
         # that passes that close to the goal has done all heading can ask of it
         self.capture = 0.5 * robot.goal_tolerance
         self.distance = distance
+        self.radius = robot.radius
 
-    def judged_pose(self, cand) -> np.ndarray:
+    def judged_pose(self, cand, with_base: bool = False):
         """(S, 3) where each sample is judged: `distance` of travel along its way (the
         rollout, then straight on), so that fast and slow samples are compared at one place
-        ahead; the rollout's end without a distance."""
+        ahead; the rollout's end without a distance. with_base: also the (S, 3) poses where
+        the straight run begins."""
         if self.distance <= 0.0 or cand.turn_steps is None:
-            return cand.traj[:, -1, :]
+            end = cand.traj[:, -1, :]
+            return (end, end) if with_base else end
         idx = np.arange(len(cand.v))
         speed = np.maximum(np.abs(cand.v) * cand.dt, 1e-9)        # travel per period
         k = np.minimum(np.ceil(self.distance / speed), cand.turn_steps).astype(int) - 1
-        pose = cand.traj[idx, k, :].copy()
+        base = cand.traj[idx, k, :]
+        pose = base.copy()
         run = np.maximum(self.distance - speed * (k + 1), 0.0)   # straight on past the turn
         sign = np.where(cand.v < 0.0, -1.0, 1.0)
         pose[:, 0] += sign * run * np.cos(pose[:, 2])
         pose[:, 1] += sign * run * np.sin(pose[:, 2])
-        return pose
+        return (pose, base) if with_base else pose
 
     def score(self, ctx, cand):
-        end = self.judged_pose(cand)
+        end, base = self.judged_pose(cand, with_base=True)
         aim = ctx.goal if cand.aim is None else cand.aim
         bearing = np.arctan2(aim[1] - end[:, 1], aim[0] - end[:, 0])
         if cand.guide is not None:
             along = cand.guide.path_heading(end[:, 0], end[:, 1])
-            bearing = np.where(np.isnan(along), bearing, along)
+            # where the straight run to the judged place goes through an obstacle, the path's
+            # direction there says nothing of this sample: the bearing to the carrot from
+            # where the run begins does. Beside a rack corner an AGV faced along the aisle
+            # past the corner, a way it could not drive, and stood 32 s (aisle-1 seed 1)
+            f = np.linspace(0.0, 1.0, 5)[None, :]
+            sx = base[:, 0:1] + f * (end[:, 0:1] - base[:, 0:1])
+            sy = base[:, 1:2] + f * (end[:, 1:2] - base[:, 1:2])
+            through = (field_lookup(ctx.field, sx, sy) < self.radius).any(axis=1)
+            bearing = np.where(through, np.arctan2(aim[1] - base[:, 1], aim[0] - base[:, 0]),
+                               bearing)
+            bearing = np.where(np.isnan(along) | through, bearing, along)
         gx, gy = float(ctx.goal[0]), float(ctx.goal[1])
         err = np.abs((bearing - end[:, 2] + np.pi) % (2.0 * np.pi) - np.pi)
         h = np.pi - err

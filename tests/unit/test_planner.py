@@ -620,3 +620,50 @@ def test_the_lane_of_a_higher_agv_near_its_goal_runs_to_that_goal():
     past = ctx_at((0.5, 1.6, 0.0), goal=(0.5, 1.6), agent_id="low", priority=1,
                   neighbours=[high])
     assert PriorityRules(PlannerParams(), ROBOT).decide(past).mode == plan_types.DRIVING
+
+
+# ---------------------------------------------------------------- stand-offs at rest
+def test_two_agvs_at_rest_inside_each_others_margin_may_drive_apart():
+    """Two AGVs standing 2 cm apart (inside agv_margin): braking is standing still, and
+    least-bad alone left only turning on the spot to both, for good (warehouse-16 seed 2).
+    Each may now drive straight away from the other, and only away."""
+    p = PlannerParams()
+    for prio_me, prio_nb in ((1, 2), (2, 1)):                 # the lower one and the higher
+        planner = make_planner("improved", p)
+        me = (0.0, 0.0, 0.0)                                   # facing away from the other
+        nb = neighbour((-0.42, 0.0, 0.0), prio=prio_nb, goal=(-8.0, 0.0))
+        plan = planner.plan(ctx_at(me, goal=(8.0, 0.0), priority=prio_me, neighbours=[nb],
+                                   want_scores=True))
+        assert plan.v > 0.0, (prio_me, plan.v)
+        # facing the other, nothing drives: every forward sample would close on it
+        planner = make_planner("improved", p)
+        plan = planner.plan(ctx_at((0.0, 0.0, math.pi), goal=(-8.0, 0.0), priority=prio_me,
+                                   neighbours=[nb]))
+        assert plan.v == pytest.approx(0.0, abs=1e-9), (prio_me, plan.v)
+
+
+def test_moving_away_never_closes_on_the_other():
+    from agv_agent.planner.multi_agv import ReachRegionCritic
+    pose = np.array([0.0, 0.0, 0.0])
+    v, w = sample_grid((0.0, 0.1, -0.3, 0.3), 5, 7)
+    traj = rollout(pose, v, w, 0.1, 30)
+    cand = Candidates(v, w, traj, 0.1)
+    nb = neighbour((-0.42, 0.0, 0.0))
+    away = ReachRegionCritic.moving_away(cand, nb, 0.42, 0.001)
+    assert away.any() and not away[v == 0.0].any()
+    d = np.hypot(traj[away, :, 0] + 0.42, traj[away, :, 1])
+    assert (d.min(axis=1) >= 0.42 - 0.001).all() and (d[:, -1] > 0.43).all()
+
+
+def test_another_agv_beside_us_takes_the_room_a_higher_one_would_pass_by():
+    """Two lower AGVs stood one either side of a higher one's way, each with room on the map
+    beside itself, and neither made way (warehouse-16 seed 3): the other's body is a wall."""
+    rules = PriorityRules(PlannerParams(), ROBOT)
+    higher = neighbour((1.0, 0.0, math.pi), prio=5, nid="hi", goal=(-8.0, 0.0))
+    rack = field_of([Box((0.0, 1.5), (6.0, 1.5))])        # a rack 0.5 m north of us
+    me = (0.0, 0.25, 0.0)
+    alone = ctx_at(me, priority=1, neighbours=[higher], field=rack)
+    assert rules.room_to_pass(alone, higher)               # south of us, it fits
+    other = neighbour((0.0, -0.42, 0.0), prio=1, nid="c")
+    crowded = ctx_at(me, priority=1, neighbours=[higher, other], field=rack)
+    assert not rules.room_to_pass(crowded, higher)
