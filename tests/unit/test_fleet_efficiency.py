@@ -67,3 +67,15 @@ def test_a_one_lane_aisle_stand_off_resolves(seed):
     assert s["efficiency"] <= 3.5, s["efficiency"]
     # only where the map leaves no room: somebody gives way
     assert any("retreating" in m or "yielding" in m for m in modes.values())
+
+
+def test_sixteen_agvs_cross_a_warehouse_without_a_stand_off():
+    """warehouse-16 seed 2 stood for good: two AGVs 2 cm apart, each only allowed to turn on
+    the spot, and a cluster of three at a junction. Every AGV must arrive, near the bound."""
+    from world_sim.warehouse import warehouse
+
+    sc = parse_scenario(warehouse(16, 2), "warehouse-16-2").with_overrides(mapping="prior")
+    s, modes = run(sc)
+    assert s["success"] and s["collisions"] == [], (s["end_reason"], s["collisions"])
+    assert s["efficiency"] <= 1.5, s["efficiency"]
+    assert all(arrival_is_final(m) for m in modes.values())
