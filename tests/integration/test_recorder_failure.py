@@ -33,9 +33,15 @@ goal = [0.0, -0.5]
 
 def test_a_full_disk_during_a_run_is_reported_and_the_partial_log_reads(tmp_path, monkeypatch,
                                                                         capsys):
+    import functools
+
     import agv_tools.mcap_log
 
     monkeypatch.setattr(agv_tools.mcap_log, "open", full_disk_open(after_flushes=1), raising=False)
+    # flush every 20 ms: at the default 1 s, a quiet machine ran the whole 4 s lockstep fleet
+    # within the first second, the one flush came at close, and the disk never filled
+    monkeypatch.setattr(agv_tools.mcap_log, "RecorderParams", functools.partial(
+        agv_tools.mcap_log.RecorderParams, flush_interval_s=0.02))
     path = tmp_path / "short.toml"
     path.write_text(SHORT)
     out = tmp_path / "out"
