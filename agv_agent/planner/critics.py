@@ -108,14 +108,14 @@ class HeadingCritic(Critic):
         self.distance = distance
         self.radius = robot.radius
 
-    def judged_pose(self, cand, with_base: bool = False):
+    def judged_pose(self, cand) -> tuple[np.ndarray, np.ndarray]:
         """(S, 3) where each sample is judged: `distance` of travel along its way (the
         rollout, then straight on), so that fast and slow samples are compared at one place
-        ahead; the rollout's end without a distance. with_base: also the (S, 3) poses where
-        the straight run begins."""
+        ahead; the rollout's end without a distance. Also the (S, 3) poses where the straight
+        run begins (the same poses without a distance)."""
         if self.distance <= 0.0 or cand.turn_steps is None:
             end = cand.traj[:, -1, :]
-            return (end, end) if with_base else end
+            return end, end
         idx = np.arange(len(cand.v))
         speed = np.maximum(np.abs(cand.v) * cand.dt, 1e-9)        # travel per period
         k = np.minimum(np.ceil(self.distance / speed), cand.turn_steps).astype(int) - 1
@@ -125,10 +125,10 @@ class HeadingCritic(Critic):
         sign = np.where(cand.v < 0.0, -1.0, 1.0)
         pose[:, 0] += sign * run * np.cos(pose[:, 2])
         pose[:, 1] += sign * run * np.sin(pose[:, 2])
-        return (pose, base) if with_base else pose
+        return pose, base
 
     def score(self, ctx, cand):
-        end, base = self.judged_pose(cand, with_base=True)
+        end, base = self.judged_pose(cand)
         aim = ctx.goal if cand.aim is None else cand.aim
         bearing = np.arctan2(aim[1] - end[:, 1], aim[0] - end[:, 0])
         if cand.guide is not None:
@@ -141,9 +141,8 @@ class HeadingCritic(Critic):
             sx = base[:, 0:1] + f * (end[:, 0:1] - base[:, 0:1])
             sy = base[:, 1:2] + f * (end[:, 1:2] - base[:, 1:2])
             through = (field_lookup(ctx.field, sx, sy) < self.radius).any(axis=1)
-            bearing = np.where(through, np.arctan2(aim[1] - base[:, 1], aim[0] - base[:, 0]),
-                               bearing)
-            bearing = np.where(np.isnan(along) | through, bearing, along)
+            from_base = np.arctan2(aim[1] - base[:, 1], aim[0] - base[:, 0])
+            bearing = np.where(through, from_base, np.where(np.isnan(along), bearing, along))
         gx, gy = float(ctx.goal[0]), float(ctx.goal[1])
         err = np.abs((bearing - end[:, 2] + np.pi) % (2.0 * np.pi) - np.pi)
         h = np.pi - err

@@ -121,6 +121,13 @@ class ReachRegion:
         return np.where(inside, d_in, d_out)
 
 
+def moving_away(centre: np.ndarray, d_s: float, tol: float) -> np.ndarray:
+    """Samples, from their rollout poses' distances (S, K) to where a neighbour stands, that
+    end at least a centimetre farther from it than the AGV is now (d_s) and on the way never
+    come closer than `tol` (a curve that turns away first comes a hair closer)."""
+    return (centre.min(axis=1) >= d_s - tol) & (centre[:, -1] > d_s + 0.01)
+
+
 def neighbour_distance(ctx: PlanContext, nb: NeighbourState) -> float:
     return math.hypot(nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1])
 
@@ -241,12 +248,19 @@ class ReachRegionCritic(Critic):
                 braking = cand.v <= float(cand.v.min()) + 1e-9
                 floor_best = float(depth[braking].min())
                 allowed = braking & (depth <= floor_best + self.least_bad_tol)
-                if float(cand.v.min()) < self.rest_speed and abs(nb.v) < self.rest_speed:
+                radii = self.robot.radius + nb.radius
+                gap = d_s - radii
+                at_rest = float(cand.v.min()) < self.rest_speed and abs(nb.v) < self.rest_speed
+                # every rollout pose's distance to where nb stands, for the two rules below
+                centre = np.hypot(cand.traj[:, :, 0] - nb.pose[0],
+                                  cand.traj[:, :, 1] - nb.pose[1]) \
+                    if at_rest or gap < self.margin else None
+                if at_rest:
                     # both stand: braking is standing still, and least-bad alone held both
                     # for good (warehouse-16 seed 2: two AGVs 2 cm apart turned on the spot
                     # for 100 s). Driving straight away from where the other stands never
                     # closes on it, and ends the stand-off.
-                    allowed |= self.moving_away(cand, nb, d_s, self.approach_tol)
+                    allowed |= moving_away(centre, d_s, self.approach_tol)
                 bad |= ~allowed
                 # ... and closer than the bare margin, never towards where it is now: the
                 # tolerance above is granted anew each cycle relative to the best sample, so
@@ -256,24 +270,13 @@ class ReachRegionCritic(Critic):
                 # critic allows): without that slack an AGV stopped just inside the margin of
                 # a dead one could only turn in place, and the heading term kept it facing
                 # through it for ever.
-                radii = self.robot.radius + nb.radius
-                gap = d_s - radii
                 floor = 0.5 * self.margin
                 if gap < self.margin:
-                    sep = np.hypot(cand.traj[:, :, 0] - nb.pose[0],
-                                   cand.traj[:, :, 1] - nb.pose[1]).min(axis=1) - radii
+                    sep = centre.min(axis=1) - radii
                     bad |= sep < (floor if gap >= floor else gap - self.approach_tol)
             else:
                 bad |= depth > 0.0
         self.mask = bad
-
-    @staticmethod
-    def moving_away(cand: Candidates, nb: NeighbourState, d_s: float, tol: float) -> np.ndarray:
-        """Samples that end at least a centimetre farther from nb's position than the AGV is
-        now and on the way never come closer to it than `tol` (a curve that turns away first
-        comes a hair closer)."""
-        d = np.hypot(cand.traj[:, :, 0] - nb.pose[0], cand.traj[:, :, 1] - nb.pose[1])
-        return (d.min(axis=1) >= d_s - tol) & (d[:, -1] > d_s + 0.01)
 
     def illegal(self, ctx, cand):
         return {self.name: self.mask}

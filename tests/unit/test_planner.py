@@ -643,13 +643,11 @@ def test_two_agvs_at_rest_inside_each_others_margin_may_drive_apart():
 
 
 def test_moving_away_never_closes_on_the_other():
-    from agv_agent.planner.multi_agv import ReachRegionCritic
+    from agv_agent.planner.multi_agv import moving_away
     pose = np.array([0.0, 0.0, 0.0])
     v, w = sample_grid((0.0, 0.1, -0.3, 0.3), 5, 7)
     traj = rollout(pose, v, w, 0.1, 30)
-    cand = Candidates(v, w, traj, 0.1)
-    nb = neighbour((-0.42, 0.0, 0.0))
-    away = ReachRegionCritic.moving_away(cand, nb, 0.42, 0.001)
+    away = moving_away(np.hypot(traj[:, :, 0] + 0.42, traj[:, :, 1]), 0.42, 0.001)
     assert away.any() and not away[v == 0.0].any()
     d = np.hypot(traj[away, :, 0] + 0.42, traj[away, :, 1])
     assert (d.min(axis=1) >= 0.42 - 0.001).all() and (d[:, -1] > 0.43).all()
