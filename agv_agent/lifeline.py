@@ -57,3 +57,20 @@ def watch(fd: int, grace_s: float = 5.0) -> threading.Thread:
     t = threading.Thread(target=run, name="lifeline", daemon=True)
     t.start()
     return t
+
+
+def watch_parent(parent_pid: int, period_s: float = 0.5) -> threading.Thread:
+    """A pool worker's lifeline: a spawn pool hands its workers no pipe of ours, so the worker
+    looks at its parent's pid every `period_s` and exits once it has been re-parented (the
+    parent is gone, however it died). Killed by SIGTERM, `eval --in-process` left its workers
+    running on for minutes."""
+    tick = threading.Event()
+
+    def run() -> None:
+        while os.getppid() == parent_pid:
+            tick.wait(period_s)
+        os._exit(1)
+
+    t = threading.Thread(target=run, name="parent-watch", daemon=True)
+    t.start()
+    return t

@@ -350,9 +350,13 @@ def main(args) -> int:
     if in_process:
         import multiprocessing
 
-        # spawn: a Zenoh session (the runs open none, but their imports may) hangs after fork
+        from agv_agent.lifeline import watch_parent
+
+        # spawn: a Zenoh session (the runs open none, but their imports may) hangs after fork;
+        # the workers end with this process, however it ends
         pool = ProcessPoolExecutor(max_workers=n_jobs,
-                                   mp_context=multiprocessing.get_context("spawn"))
+                                   mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=watch_parent, initargs=(os.getpid(),))
     else:
         pool = ThreadPoolExecutor(max_workers=n_jobs)
     stop = None if in_process else threading.Event()   # Ctrl-C ends the running fleets too
