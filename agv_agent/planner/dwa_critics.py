@@ -39,7 +39,8 @@ CRITICS = {
         weight, p.hide_time, p.hide_constant, p.hide_predict_neighbours)),
     "agv_reach": CriticSpec(None, lambda p, robot, weight, _: ReachRegionCritic(
         robot, p.reach_time, p.agv_margin, p.stale_after_s, p.yield_margin, p.stale_forget_s,
-        p.prioritised_regions, p.brake_share, p.least_bad_tol, p.approach_tol)),
+        p.prioritised_regions, p.brake_share, p.least_bad_tol, p.approach_tol,
+        away_tol=p.away_tol)),
 }
 SCORED = tuple(name for name, spec in CRITICS.items() if spec.weight is not None)
 

@@ -186,8 +186,11 @@ class ReachRegionCritic(Critic):
                  stale_after_s: float, yield_margin: float = 0.0,
                  stale_forget_s: float = 3.0, prioritised: bool = True,
                  brake_share: float = 0.75, least_bad_tol: float = 0.005,
-                 approach_tol: float = 0.001, rest_speed: float = 0.02):
+                 approach_tol: float = 0.001, rest_speed: float = 0.02,
+                 away_tol: float = 0.01, standing_speed: float = 0.05):
         super().__init__(0.0)
+        self.away_tol = away_tol
+        self.standing_speed = standing_speed
         self.prioritised = prioritised
         self.brake_share = brake_share
         self.robot = robot
@@ -200,12 +203,14 @@ class ReachRegionCritic(Critic):
         self.approach_tol = approach_tol
         self.rest_speed = rest_speed
         self.mask = None
+        self.away = None        # (S,) turn preference away from AGVs we stand too close to
 
     def prepare(self, ctx, cand: Candidates):
         k = max(1, min(cand.traj.shape[1], int(round(self.reach_time / cand.dt))))
         px, py = cand.traj[:, :k, 0], cand.traj[:, :k, 1]
         tau = cand.dt * np.arange(1, k + 1)
         bad = np.zeros(cand.v.shape, dtype=bool)
+        self.away = None
         for nb in ctx.neighbours:
             region = ReachRegion.from_neighbour(nb, self.stale_after_s, self.robot.v_max)
             d_s = neighbour_distance(ctx, nb)
@@ -250,7 +255,10 @@ class ReachRegionCritic(Critic):
                 allowed = braking & (depth <= floor_best + self.least_bad_tol)
                 radii = self.robot.radius + nb.radius
                 gap = d_s - radii
-                at_rest = float(cand.v.min()) < self.rest_speed and abs(nb.v) < self.rest_speed
+                # we can stop now, and it stands (or creeps: one that drives apart from us
+                # at 1-3 cm/s left the other at rest with nothing but turns, swap-7-3)
+                at_rest = float(cand.v.min()) < self.rest_speed and \
+                    abs(nb.v) < self.standing_speed
                 # every rollout pose's distance to where nb stands, for the two rules below
                 centre = np.hypot(cand.traj[:, :, 0] - nb.pose[0],
                                   cand.traj[:, :, 1] - nb.pose[1]) \
@@ -259,8 +267,19 @@ class ReachRegionCritic(Critic):
                     # both stand: braking is standing still, and least-bad alone held both
                     # for good (warehouse-16 seed 2: two AGVs 2 cm apart turned on the spot
                     # for 100 s). Driving straight away from where the other stands never
-                    # closes on it, and ends the stand-off.
-                    allowed |= moving_away(centre, d_s, self.approach_tol)
+                    # closes on it, and ends the stand-off. A curve that turns away first
+                    # comes a little closer (facing across the other, only the slowest
+                    # samples kept within a millimetre); the floor below still holds.
+                    allowed |= moving_away(centre, d_s, self.away_tol)
+                    if gap < self.margin:
+                        # facing it, no sample drives away: turn towards where driving
+                        # leads away (if nothing else moves, see below). No one turn of a
+                        # cycle reaches a free way, so the free way could not tell the
+                        # turns apart, the scores held the heading, and two AGVs stood
+                        # nose to nose 20 s (warehouse-16 seed 4)
+                        out = math.atan2(ctx.pose[1] - nb.pose[1], ctx.pose[0] - nb.pose[0])
+                        turn = np.cos(cand.traj[:, -1, 2] - out)
+                        self.away = turn if self.away is None else self.away + turn
                 bad |= ~allowed
                 # ... and closer than the bare margin, never towards where it is now: the
                 # tolerance above is granted anew each cycle relative to the best sample, so
@@ -277,6 +296,13 @@ class ReachRegionCritic(Critic):
             else:
                 bad |= depth > 0.0
         self.mask = bad
+        if self.away is not None and np.any(~bad & (np.abs(cand.v) >= self.rest_speed)):
+            self.away = None                  # a sample drives: the scores choose
+
+    def escape(self, ctx, cand):
+        """Inside the margin of an AGV at rest with nothing that drives away from it: the
+        turns that face away from it, whatever the scores say."""
+        return self.away
 
     def illegal(self, ctx, cand):
         return {self.name: self.mask}

@@ -72,6 +72,8 @@ class PlannerParams:
     least_bad_tol: float = 0.005     # no sample clear of a neighbour: keep those within this
                                      #   of the best separation (granted anew each cycle) [m]
     approach_tol: float = 0.001      # inside the margin, how much closer a sample may get [m]
+    away_tol: float = 0.01           # ...and one that drives apart from an AGV at rest, on
+                                     #   its way (a curve turning away) [m]
 
     # --- priority rules (improved planner) -----------------------------------------------------
     crossing_lookahead: float = 3.0  # both AGVs within this path distance of the crossing [m]

@@ -642,6 +642,43 @@ def test_two_agvs_at_rest_inside_each_others_margin_may_drive_apart():
         assert plan.v == pytest.approx(0.0, abs=1e-9), (prio_me, plan.v)
 
 
+def test_facing_across_a_creeping_agv_inside_the_margin_it_may_still_drive_apart():
+    """Facing nearly across the other (a little towards it), a curve that turns away first
+    comes a few millimetres closer; with a millimetre's slack only samples of under 2 cm/s
+    were left, the other crept at 1-3 cm/s and so never counted as standing, and two AGVs
+    stood 16 s 5 cm apart (swap-7-3)."""
+    for prio_me, prio_nb in ((1, 2), (2, 1)):
+        planner = make_planner("improved")
+        nb = neighbour((-0.45, 0.0, -math.pi / 2), v=0.03, prio=prio_nb, goal=(-8.0, 0.0))
+        me = (0.0, 0.0, -math.pi / 2 - 0.2)               # 11 degrees towards the other
+        plan = planner.plan(ctx_at(me, goal=(3.0, -8.0), priority=prio_me, neighbours=[nb]))
+        assert plan.v > 0.02, (prio_me, plan.v)
+        gap = np.hypot(plan.trajectory[:, 0] + 0.45, plan.trajectory[:, 1])
+        assert gap.min() >= 0.45 - PlannerParams().away_tol and gap[-1] > 0.45
+
+
+def test_nose_to_nose_inside_the_margin_an_agv_turns_away_and_drives_off():
+    """Two AGVs at rest facing each other 2 cm inside the margin: no turn of one cycle reaches
+    a free way, so the scores held the heading and both stood (warehouse-16 seed 4). Each
+    turns away, one way all along, and then drives off without closing on the other."""
+    for prio_me, prio_nb in ((1, 2), (2, 1)):
+        planner = make_planner("improved")
+        nb = neighbour((0.45, 0.0, math.pi), prio=prio_nb, goal=(-8.0, 0.0))
+        pose, v, w, turns = np.array([0.0, 0.0, 0.0]), 0.0, 0.0, set()
+        for k in range(60):
+            plan = planner.plan(ctx_at(pose, v=v, w=w, goal=(8.0, 0.0), priority=prio_me,
+                                       neighbours=[nb], t=0.1 * k))
+            if plan.v > 0.02:
+                break
+            assert plan.w != 0.0, (prio_me, k)
+            turns.add(math.copysign(1.0, plan.w))
+            v, w = plan.v, plan.w
+            pose = np.array(unicycle_step(*pose, v, w, 0.1))
+        assert plan.v > 0.02 and len(turns) == 1, (prio_me, k, turns)
+        gap = np.hypot(plan.trajectory[:, 0] - 0.45, plan.trajectory[:, 1])
+        assert gap.min() >= np.hypot(*pose[:2] - (0.45, 0.0)) - PlannerParams().away_tol
+
+
 def test_moving_away_never_closes_on_the_other():
     from agv_agent.planner.multi_agv import moving_away
     pose = np.array([0.0, 0.0, 0.0])
