@@ -219,17 +219,6 @@ class ObstacleCritic(Critic):
         return self.margin_min_own_map if getattr(field, "error", None) is None \
             else self.margin_min
 
-    def way_clear(self, ctx, x, y) -> bool:
-        """Could a slow sample drive through the points (x, y), as far as the map goes? The
-        rule of `prepare` at the rest margin: turning on the spot to face a way the samples
-        may not take left an AGV beside a rack corner creeping at 1 cm/s and turning back."""
-        margin = self.rest_margin_for(ctx.field)
-        inflate = self.robot.radius + margin + map_cell_error(ctx.field)
-        here = float(field_lookup(ctx.field, np.array([ctx.pose[0]]),
-                                  np.array([ctx.pose[1]]))[0]) - inflate
-        _, limit = clearance_limit(here, margin)
-        return bool(np.all(field_lookup(ctx.field, x, y) - inflate >= limit))
-
     def prepare(self, ctx, cand):
         self.rest_margin = self.rest_margin_for(ctx.field)
         margin = self.margins(cand.v)                                   # (S,)

@@ -31,6 +31,7 @@ from agv_agent.planner.room import polyline_distance, room_target
 from agv_agent.robot import RobotParams, wrap_angle
 
 PASSIVE = (plan_types.ARRIVED, plan_types.STOPPED)   # neighbours in these modes go nowhere
+CARRY_HOLD_S = 1.0      # a rank we acted with still counts as ours this long after [s]
 
 
 def goes_first(prio_a: int, id_a: str, prio_b: int, id_b: str) -> bool:
@@ -110,6 +111,8 @@ class PriorityRules:
         self.yield_since: dict[str, float] = {}     # other id -> start of the current wait
         self.ways: dict[str, NavigationFunction] = {}   # other id -> its cost-to-go (way_of)
         self.guide = None                  # our own navigation function, this cycle's
+        self.carried: dict[tuple[int, str], float] = {}   # rank we acted with -> until when
+                                           #   it still counts as ours (see gives_way_too)
 
     # ------------------------------------------------------------------ helpers
     def higher(self, ctx: plan_types.PlanContext):
@@ -117,11 +120,20 @@ class PriorityRules:
         for nb in ctx.neighbours:
             if nb.mode in PASSIVE or self.cooldown.get(nb.id, -math.inf) > ctx.t:
                 continue
-            if not ahead_of(nb.precedence, ctx.precedence):
+            if not ahead_of(nb.precedence, ctx.precedence) or self.gives_way_too(ctx, nb):
                 continue
             if math.hypot(nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1]) > ctx.comm_range:
                 continue
             yield nb
+
+    def gives_way_too(self, ctx, nb) -> bool:
+        """Does nb act with a rank we act with (or did within CARRY_HOLD_S), while on its own
+        it goes after us? Then it makes room for the same AGV as we do, or for us, and we owe
+        it nothing. In a one-lane aisle an AGV made room for a lower one that was retreating
+        from it, both with the rank of a third that had passed them: each waited for the
+        other 25 s (crossings aisle-1 seed 3)."""
+        return nb.rank is not None and self.carried.get(nb.rank, -math.inf) >= ctx.t and \
+            ahead_of(ctx.precedence, (nb.priority, nb.id))
 
     def narrow_between(self, ctx, nb) -> bool:
         """A cross-section on the segment between us is too narrow for both side by side, and
@@ -281,6 +293,14 @@ class PriorityRules:
     def decide(self, ctx: plan_types.PlanContext, guide=None) -> Decision:
         """This cycle's decision. `guide`: our own navigation function (its path tells where
         we head better than our heading does, e.g. while we still face off it)."""
+        dec = self._decide(ctx, guide)
+        if dec.rank is not None:
+            # held a moment beyond: the one that took the rank from us shows it a cycle later
+            self.carried[dec.rank] = ctx.t + CARRY_HOLD_S
+        self.carried = {r: t for r, t in self.carried.items() if t >= ctx.t}
+        return dec
+
+    def _decide(self, ctx: plan_types.PlanContext, guide=None) -> Decision:
         self.guide = guide
         dec = self.continue_retreat(ctx)
         if dec is not None:
@@ -385,7 +405,8 @@ class PriorityRules:
         enough (then it gets no priority over us for a cooldown, so waits cannot deadlock).
         Returns (the other AGV's state or None, whether the wait is over)."""
         nb = next((n for n in ctx.neighbours if n.id == other), None)
-        if nb is None or nb.mode in PASSIVE:
+        if nb is None or nb.mode in PASSIVE or self.gives_way_too(ctx, nb) or \
+                not ahead_of(nb.precedence, ctx.precedence):
             return nb, True
         if ctx.t - since > timeout_s:
             self.cooldown[other] = ctx.t + self.p.priority_cooldown_s
@@ -405,6 +426,7 @@ class PriorityRules:
         if done:
             self.make_way = None
             return None
+        m.rank = nb.precedence     # the rank it acts with now (it may have dropped one)
         return self._drive_out(ctx, m)
 
     def continue_retreat(self, ctx) -> Decision | None:
@@ -422,6 +444,7 @@ class PriorityRules:
         if done:
             self.retreat = None
             return None
+        r.rank = nb.precedence
         if r.target is None:
             return Decision(mode=plan_types.YIELDING, v_cap=0.0, hold=abs(ctx.v) < 0.05,
                             rank=r.rank)

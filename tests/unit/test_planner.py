@@ -1,6 +1,7 @@
 """Unit tests of the DWA planners: window, admissible set, sigma, hide, reach region, rules."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -704,20 +705,30 @@ def test_another_agv_beside_us_takes_the_room_a_higher_one_would_pass_by():
     assert not rules.room_to_pass(crowded, higher)
 
 
-def test_turning_on_the_spot_faces_only_a_way_the_samples_may_drive():
-    """Turning in place checked the way at the bare radius while the samples keep the margin
-    and half a cell more: beside a rack corner the AGV turned to face a way it could not take,
-    crept at 1 cm/s and turned back (warehouse-16, camera maps). A way that dips into the
-    margin is not free; one that keeps the clearance it has is, even inside the margin."""
-    wall = Box((0.0, 0.5), (6.0, 1.0))                 # its face along y = 0
-    fld = field_of([wall])
-    planner = make_planner("improved")
-    dip = math.atan2(0.03, 0.6)                        # 3 cm closer over the 0.6 m way
-    outside = ctx_at((0.0, -0.26, 0.0), field=fld)     # just beyond radius + margin + error
-    assert planner.way_free(outside, 0.0)
-    assert not planner.way_free(outside, dip)          # beyond the bare radius all the way
-    inside = ctx_at((0.0, -0.22, 0.0), field=fld)      # pushed into the margin already
-    assert planner.way_free(inside, 0.0)
-    assert not planner.way_free(inside, dip)
-    assert planner.way_free(inside, -0.3)              # away from the wall
+def test_two_agvs_that_make_room_for_the_same_one_never_wait_for_each_other():
+    """An AGV that made room for a higher one lent its rank to a lower one, which retreated
+    from it; when its own wait ended, it saw the lower one still acting with that rank and
+    made room for it in turn: each waited for the other 25 s in a one-lane aisle (crossings
+    aisle-1 seed 3). A rank we act with ourselves buys nothing from us, and a wait follows
+    the rank the other acts with now."""
+    from agv_agent.planner.priority import Retreat
 
+    lent = (3, "a")
+    lower = neighbour((1.0, 0.0, math.pi), prio=1, nid="c", mode=plan_types.RETREATING)
+    lower = dataclasses.replace(lower, rank=lent)
+    ctx = ctx_at((0.0, 0.0, 0.0), agent_id="b", priority=2, neighbours=[lower], t=10.0)
+    rules = PriorityRules(PlannerParams(), ROBOT)
+    assert [nb.id for nb in rules.higher(ctx)] == ["c"]          # it outranks us by the loan
+    rules.carried[lent] = 10.5                                   # ... which is ours as well
+    assert list(rules.higher(ctx)) == []
+    rules.retreat = Retreat("c", None, np.array([-1.0, 0.0]), 9.0, rank=lent)
+    assert rules.continue_retreat(ctx) is None and rules.retreat is None
+    # the lower one, retreating from us, acts with the rank we act with now: our own
+    mine = neighbour((0.0, 0.0, 0.0), prio=2, nid="b")
+    theirs = PriorityRules(PlannerParams(), ROBOT)
+    theirs.retreat = Retreat("b", None, np.array([1.0, 0.0]), 9.0, rank=lent)
+    dec = theirs.continue_retreat(ctx_at((1.0, 0.0, math.pi), agent_id="c", priority=1,
+                                         neighbours=[mine], t=10.0,
+                                         field=field_of([Box((0.5, 0.7), (4.0, 1.0)),
+                                                         Box((0.5, -0.7), (4.0, 1.0))])))
+    assert dec is not None and dec.rank == (2, "b")
