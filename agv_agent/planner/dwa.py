@@ -377,7 +377,8 @@ def sensed_agv_discs(ctx: plan_types.PlanContext) -> np.ndarray:
         nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1]) <= ctx.sense_range)
 
 
-def standing_discs(ctx: plan_types.PlanContext, standing_speed: float = 0.05) -> np.ndarray:
+def standing_discs(ctx: plan_types.PlanContext,
+                   standing_speed: float = plan_types.STANDING_SPEED) -> np.ndarray:
     """Neighbours the path should go round, as discs: those stopped for good (a vanished
     process's AGV, braked by the world; a collided one) or arrived, and those standing still
     within r_s. The map never shows AGVs (the camera mapper masks them, a prior map never had

@@ -15,7 +15,7 @@ import numpy as np
 
 from agv_agent.planner.critics import Candidates, Critic
 from agv_agent.planner.priority import PASSIVE, ahead_of
-from agv_agent.planner.types import NeighbourState, PlanContext
+from agv_agent.planner.types import STANDING_SPEED, NeighbourState, PlanContext
 from agv_agent.robot import RobotParams
 
 
@@ -187,7 +187,7 @@ class ReachRegionCritic(Critic):
                  stale_forget_s: float = 3.0, prioritised: bool = True,
                  brake_share: float = 0.75, least_bad_tol: float = 0.005,
                  approach_tol: float = 0.001, rest_speed: float = 0.02,
-                 away_tol: float = 0.01, standing_speed: float = 0.05):
+                 away_tol: float = 0.01, standing_speed: float = STANDING_SPEED):
         super().__init__(0.0)
         self.away_tol = away_tol
         self.standing_speed = standing_speed

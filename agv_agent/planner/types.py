@@ -10,6 +10,7 @@ from agv_agent.protocol import MODES
 
 # the modes a plan may have: the `mode` an AGV reports in its state message (agv_agent.protocol)
 DRIVING, YIELDING, RETREATING, ARRIVED, STOPPED = MODES
+STANDING_SPEED = 0.05    # a neighbour slower than this stands: paths go round it [m/s]
 
 
 @dataclass(frozen=True)
