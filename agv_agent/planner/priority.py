@@ -1,8 +1,9 @@
 """Priority rules of Section 4's special cases, detected from the own map + received states.
 
-(a) Crossing: the two AGVs' heading rays cross ahead of both, in free space, and they would reach
-    the crossing point at similar times: the lower-priority AGV caps its speed so it stops short
-    of the crossing (mode "yielding") until the higher one has passed the point.
+(a) Crossing: our path and a higher AGV's way meet ahead of both, at an angle, where an arm
+    leading in is too narrow to pass, and they would get there at similar times: the
+    lower-priority AGV caps its speed so it stops short of the meeting point (mode
+    "yielding") until the higher one's way no longer meets ours.
 (b) Single-lane head-on: the other AGV is ahead, heading towards us, and the map between us has a
     cross-section too narrow for both side by side (half-width < r1 + r2 + pass_margin). The
     lower-priority AGV turns in place and drives back out of the narrow section to a free spot
@@ -32,6 +33,7 @@ from agv_agent.robot import RobotParams, wrap_angle
 
 PASSIVE = (plan_types.ARRIVED, plan_types.STOPPED)   # neighbours in these modes go nowhere
 CARRY_HOLD_S = 1.0      # a rank we acted with still counts as ours this long after [s]
+ROOM_SEARCH_S = 1.0     # on the way to a room, search for it again this often [s]
 
 
 def goes_first(prio_a: int, id_a: str, prio_b: int, id_b: str) -> bool:
@@ -62,11 +64,18 @@ def half_width(field: DistanceField, pts: np.ndarray, normal, reach: float = 1.5
                       np.where(left, d[:, n::-1], 0.0).max(axis=1))
 
 
-def point_segment_distance(p, a, b) -> float:
-    ab = np.subtract(b, a)
-    L2 = float(ab @ ab)
-    t = 0.0 if L2 < 1e-12 else float(np.clip(np.subtract(p, a) @ ab / L2, 0.0, 1.0))
-    return float(np.hypot(*(np.asarray(a) + t * ab - p)))
+def path_lengths(pts: np.ndarray) -> np.ndarray:
+    """Arc length from the first point to each point of a polyline (K, 2)."""
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+
+
+def direction_at(pts: np.ndarray, k: int, span: int = 3) -> np.ndarray:
+    """The polyline's unit direction at point k, over `span` points either side (a grid
+    path zigzags from cell to cell)."""
+    a, b = pts[max(k - span, 0)], pts[min(k + span, len(pts) - 1)]
+    d = np.subtract(b, a)
+    n = float(np.hypot(*d))
+    return d / n if n > 1e-9 else np.array([1.0, 0.0])
 
 
 @dataclass
@@ -87,6 +96,7 @@ class MakeWay:
     since: float
     waiting: bool = False
     rank: tuple[int, str] | None = None   # its precedence: ours while we make room
+    searched: float = -math.inf   # when the room was last searched for
 
 
 @dataclass
@@ -97,6 +107,7 @@ class Retreat:
     since: float
     waiting: bool = False
     rank: tuple[int, str] | None = None   # its precedence: ours while we make room
+    searched: float = -math.inf   # when the room was last searched for
 
 
 class PriorityRules:
@@ -222,43 +233,6 @@ class PriorityRules:
         hw = half_width(ctx.field, stretch, np.stack([-run[:, 1], run[:, 0]], axis=1))
         return bool(np.any(hw < self.robot.radius + nb.radius + self.p.pass_margin))
 
-    def retreat_target(self, ctx, nb):
-        """A free spot behind us, out of the narrow section and beside the other's way."""
-        r_i, r_j = self.robot.radius, nb.radius
-        p = np.asarray(ctx.pose[:2], dtype=float)
-        q = np.asarray(nb.pose[:2], dtype=float)
-        d = float(np.hypot(*(p - q)))
-        away = (p - q) / max(d, 1e-6)
-        normal = np.array([-away[1], away[0]])
-        s = np.arange(0.0, d + self.p.retreat_search, 0.1)
-        pts = q[None, :] + s[:, None] * away[None, :]
-        hw = half_width(ctx.field, pts, normal)
-        narrow = hw < r_i + r_j + self.p.pass_margin
-        between = (s >= r_j) & (s <= d + r_i)
-        idx = np.flatnonzero(narrow & between)
-        if idx.size == 0:
-            return None, away
-        k = idx[-1]                                   # the narrow spot nearest to us
-        while k < s.size and narrow[k]:
-            k += 1
-        if k >= s.size:
-            return None, away                         # no room found behind us: just wait
-        s_t = max(s[k] + r_i + self.p.agv_margin, d)
-        base = q + s_t * away
-        lat = r_i + r_j + self.p.agv_margin
-        goal_j = np.asarray(nb.goal, dtype=float)
-        best, best_score = None, -math.inf
-        for kk in (0, 1, -1, 2, -2):
-            c = base + kk * lat * normal
-            path = base[None, :] + np.linspace(0.0, 1.0, 6)[:, None] * (c - base)[None, :]
-            clear = field_lookup(ctx.field, path[:, 0], path[:, 1])
-            if np.any(clear < r_i + self.p.safety_margin + 0.05):
-                continue
-            score = min(point_segment_distance(c, q, goal_j), 2.0 * lat) - 0.05 * abs(kk)
-            if score > best_score:
-                best, best_score = c, score
-        return best, away
-
     def way_of(self, ctx, nb) -> np.ndarray:
         """Where nb drives next, on our map: its cost-to-go path towards its goal from where
         it stands, way_length metres (straight along its heading if we see no way)."""
@@ -275,7 +249,7 @@ class PriorityRules:
 
     def in_way(self, ctx, nb, way) -> bool:
         """We stand in the stretch of nb's way just ahead of it (within make_way_range)."""
-        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(way, axis=0).T))])
+        along = path_lengths(way)
         ahead = way[(along >= nb.radius) & (along <= self.p.make_way_range)]
         if len(ahead) == 0:
             return False
@@ -310,7 +284,8 @@ class PriorityRules:
                 target = self.room(ctx, nb, self.way_of(ctx, nb))
                 away = np.subtract(ctx.pose[:2], nb.pose[:2])
                 away = away / max(float(np.hypot(*away)), 1e-6)
-                self.retreat = Retreat(nb.id, target, away, ctx.t, rank=nb.precedence)
+                self.retreat = Retreat(nb.id, target, away, ctx.t, rank=nb.precedence,
+                                       searched=ctx.t)
                 dec = self.continue_retreat(ctx)
                 if dec is not None:
                     return dec
@@ -328,7 +303,8 @@ class PriorityRules:
             if self.in_way(ctx, nb, way) and (on_goal or not self.room_to_pass(ctx, nb)):
                 target = self.room(ctx, nb, way)
                 if target is not None:
-                    self.make_way = MakeWay(nb.id, target, ctx.t, rank=nb.precedence)
+                    self.make_way = MakeWay(nb.id, target, ctx.t, rank=nb.precedence,
+                                           searched=ctx.t)
                     dec = self.continue_make_way(ctx)
                     if dec is not None:
                         return dec
@@ -354,51 +330,8 @@ class PriorityRules:
         rx, ry = p[0] - nb.pose[0], p[1] - nb.pose[1]
         return rx * c + ry * s, c * ry - s * rx
 
-    def lane_length(self, nb) -> float:
-        """How far ahead of nb its lane reaches: make_way_range, or to just past its goal."""
-        d = math.hypot(nb.goal[0] - nb.pose[0], nb.goal[1] - nb.pose[1])
-        if d < self.p.make_way_range:
-            return d + self.robot.radius + nb.radius
-        return self.p.make_way_range
-
     def lane_half(self, nb) -> float:
         return self.robot.radius + nb.radius + self.p.make_way_gap
-
-    def in_lane(self, ctx, nb) -> bool:
-        """We stand in the stretch of lane just ahead of nb (within make_way_range)."""
-        along, lat = self.lane_coords(ctx.pose, nb)
-        return 0.0 < along < self.lane_length(nb) and abs(lat) < self.lane_half(nb)
-
-    def aside_target(self, ctx, nb):
-        """The nearest free spot out of nb's lane: beside it on our side first, then the other
-        side, a little ahead or behind our place along the lane."""
-        along, lat = self.lane_coords(ctx.pose, nb)
-        th = self.lane_heading(nb)
-        c, s = math.cos(th), math.sin(th)
-        u, n = np.array([c, s]), np.array([-s, c])
-        q = np.array(nb.pose[:2], dtype=float)
-        p = np.asarray(ctx.pose[:2], dtype=float)
-        side = 1.0 if lat > 0.0 else -1.0
-        half = self.lane_half(nb)
-        need = self.robot.radius + self.p.safety_margin + 0.05
-        others = [n_ for n_ in ctx.neighbours if n_.id != nb.id]
-        best, best_cost = None, math.inf
-        for sd in (side, -side):
-            for lat_t in (half + 0.1, half + 0.4):
-                for fwd in (along, along + 0.4, along - 0.3, along + 0.8, along + 1.2):
-                    if fwd < -0.2:
-                        continue
-                    t = q + fwd * u + sd * lat_t * n
-                    seg = p[None, :] + np.linspace(0.0, 1.0, 8)[:, None] * (t - p)[None, :]
-                    if np.any(field_lookup(ctx.field, seg[:, 0], seg[:, 1]) < need):
-                        continue
-                    if any(math.hypot(t[0] - o.pose[0], t[1] - o.pose[1])
-                           < self.robot.radius + o.radius + 0.1 for o in others):
-                        continue
-                    cost = float(np.hypot(*(t - p))) + (0.5 if sd != side else 0.0)
-                    if cost < best_cost:
-                        best, best_cost = t, cost
-        return best
 
     def _wait_over(self, ctx, other: str, since: float, timeout_s: float):
         """Shared end of every give-way: the other AGV is gone or passive, or we waited long
@@ -427,6 +360,10 @@ class PriorityRules:
             self.make_way = None
             return None
         m.rank = nb.precedence     # the rank it acts with now (it may have dropped one)
+        self.keep_room(ctx, nb, m)
+        if m.target is None:
+            self.make_way = None
+            return None
         return self._drive_out(ctx, m)
 
     def continue_retreat(self, ctx) -> Decision | None:
@@ -445,10 +382,34 @@ class PriorityRules:
             self.retreat = None
             return None
         r.rank = nb.precedence
+        self.keep_room(ctx, nb, r)
         if r.target is None:
             return Decision(mode=plan_types.YIELDING, v_cap=0.0, hold=abs(ctx.v) < 0.05,
                             rank=r.rank)
         return self._drive_out(ctx, r)
+
+    def keep_room(self, ctx, nb, move) -> None:
+        """Search the room again once it is no room any more: nb's way, seen from where nb is
+        now, runs through it, or our map now shows it too close to an obstacle. Found once,
+        the room was off the first way_length of nb's way and on what the camera had not yet
+        seen: an AGV drove into a block's unseen face, another to an aisle's mouth on the
+        higher one's way on, and each stood there in that way until the wait timed out."""
+        if move.target is None:
+            return
+        t = np.asarray(move.target, dtype=float)
+        way = self.way_of(ctx, nb)
+        # half the gap in hand: the way bends a little from cycle to cycle
+        off = self.robot.radius + nb.radius + 0.5 * self.p.make_way_gap
+        clear = float(field_lookup(ctx.field, t[0:1], t[1:2])[0])
+        valid = polyline_distance(t[0:1], t[1:2], way)[0] >= off and \
+            clear >= self.robot.radius + self.p.safety_margin
+        # on the way there, the search again now and then: the map may have closed the way
+        # to it (the room's own clearance says nothing of a block's face seen on the way)
+        if valid and (move.waiting or ctx.t - move.searched < ROOM_SEARCH_S):
+            return
+        move.searched = ctx.t
+        move.target = self.room(ctx, nb, way)
+        move.waiting = move.waiting and valid
 
     def _drive_out(self, ctx, move) -> Decision:
         """Make-way and retreat alike: drive to `move.target` (turning in place first), then
@@ -464,58 +425,68 @@ class PriorityRules:
         return Decision(mode=plan_types.RETREATING, v_cap=cap,
                         goal=move.target, rank=move.rank)
 
-    def own_direction(self, ctx) -> float:
-        """Where we head: along our path (a metre down it) when there is one, else our
-        heading. Waiting at a junction while facing another arm, the heading ray crossed a
-        higher AGV's way where we were never going to be, and we waited it out."""
-        guide = getattr(self, "guide", None)
-        way = None if guide is None else guide.path(ctx.pose, 1.0)
+    def own_path(self, ctx) -> np.ndarray:
+        """Where we drive next: down our own cost-to-go (its path tells where we head better
+        than our heading does, e.g. while we still face off it), else straight ahead."""
+        length = self.p.crossing_lookahead + 2.0
+        way = None if self.guide is None else self.guide.path(ctx.pose, length)
         if way is not None and len(way) > 1:
-            d = way[-1] - np.asarray(ctx.pose[:2], dtype=float)
-            if float(np.hypot(*d)) > 0.3:
-                return math.atan2(d[1], d[0])
-        return float(ctx.pose[2])
+            return way
+        th = float(ctx.pose[2])
+        s = np.arange(0.0, length + 0.05, 0.1)[:, None]
+        return np.asarray(ctx.pose[:2], dtype=float)[None, :] + s * [math.cos(th), math.sin(th)]
 
     def crossing(self, ctx) -> Decision:
-        """Rule (a): slow down to stop before the crossing point of a higher AGV's way."""
-        p = np.asarray(ctx.pose[:2], dtype=float)
-        th = self.own_direction(ctx)
-        u = np.array([math.cos(th), math.sin(th)])
+        """Rule (a): slow down to stop before where our path meets a higher AGV's way.
+
+        Where they meet is read off the two paths (ours down our cost-to-go, its way on our
+        map): the first point of ours within both radii and agv_margin of its way. From the
+        heading rays, an AGV turning out of its start into a lane pointed its ray at the
+        lane of a lower one coming down the crossroad's other arm, the rays crossed beside
+        the lower one, the rule read it as in the crossing already, and it drove on into
+        the crossroad the higher one was about to enter (crossroad-single-lane seed 0)."""
+        mine = self.own_path(ctx)
+        s_mine = path_lengths(mine)
         sin_min = math.sin(math.radians(self.p.crossing_min_angle_deg))
         cap = math.inf
         active = set()
         for nb in self.higher(ctx):
-            uj = np.array([math.cos(nb.pose[2]), math.sin(nb.pose[2])])
-            cross = float(u[0] * uj[1] - u[1] * uj[0])
-            if abs(cross) < sin_min:
+            near = self.robot.radius + nb.radius + self.p.agv_margin
+            reach = self.p.crossing_lookahead + near
+            if math.hypot(nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1]) > 2.0 * reach:
                 continue
-            r = np.array([nb.pose[0], nb.pose[1]]) - p
-            s_i = float(r[0] * uj[1] - r[1] * uj[0]) / cross
-            s_j = float(r[0] * u[1] - r[1] * u[0]) / cross
-            clear = (self.robot.radius + nb.radius + self.p.agv_margin) / abs(cross)
-            reach = self.p.crossing_lookahead + clear
-            if not (clear < s_i <= reach and -clear < s_j <= reach):
+            way = self.way_of(ctx, nb)
+            inside = np.flatnonzero(polyline_distance(mine[:, 0], mine[:, 1], way) < near)
+            if inside.size == 0 or inside[0] == 0:
+                continue               # its way misses ours, or we are in it already
+            k = int(inside[0])
+            s_i = float(s_mine[k])
+            s_way = path_lengths(way)
+            jj = int(np.argmin(np.hypot(way[:, 0] - mine[k, 0], way[:, 1] - mine[k, 1])))
+            s_j = float(s_way[jj])
+            if s_i > reach or s_j > reach:
                 continue
+            u, uj = direction_at(mine, k), direction_at(way, jj)
+            if abs(float(u[0] * uj[1] - u[1] * uj[0])) < sin_min:
+                continue               # following it, or head-on: not a crossing
             t_i = s_i / max(ctx.v, 0.3)
-            t_j = max(s_j, 0.0) / max(nb.v, 0.3)
+            t_j = s_j / max(nb.v, 0.3)
             if t_j - t_i > self.p.crossing_time_gap:
                 continue               # we are through long before it arrives
-            x = p + s_i * u
-            if field_lookup(ctx.field, x[0:1], x[1:2])[0] <= self.robot.radius:
-                continue               # the rays cross inside an obstacle: no shared crossing
             # the arms leading in, a little before the crossing (the junction itself is its
             # widest spot): on open ground V_d and hide pass them, and nobody waits
-            back = min(0.6, 0.5 * s_i)
-            back_j = min(0.6, 0.5 * max(s_j, 0.0))
-            if not (self.no_room_beside(ctx, x - back * u, th, nb)
-                    or self.no_room_beside(ctx, x - back_j * uj, nb.pose[2], nb)):
+            kb = int(np.searchsorted(s_mine, s_i - min(0.6, 0.5 * s_i)))
+            jb = int(np.searchsorted(s_way, s_j - min(0.6, 0.5 * s_j)))
+            ub, ujb = direction_at(mine, kb), direction_at(way, jb)
+            if not (self.no_room_beside(ctx, mine[kb], math.atan2(ub[1], ub[0]), nb)
+                    or self.no_room_beside(ctx, way[jb], math.atan2(ujb[1], ujb[0]), nb)):
                 continue
             since = self.yield_since.setdefault(nb.id, ctx.t)
             if ctx.t - since > self.p.yield_timeout_s:
                 self.cooldown[nb.id] = ctx.t + self.p.priority_cooldown_s
                 continue
             active.add(nb.id)
-            stop = max(s_i - clear - self.p.pass_margin, 0.0)
+            stop = max(s_i - self.p.pass_margin, 0.0)
             cap = min(cap, math.sqrt(2.0 * self.p.yield_decel * stop))
         for k in list(self.yield_since):
             if k not in active:

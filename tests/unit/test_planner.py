@@ -235,6 +235,25 @@ def test_crossing_lower_priority_yields_higher_drives():
     assert low.plan(ctx_low).mode == plan_types.DRIVING
 
 
+def test_the_crossing_is_where_the_paths_meet_not_where_the_heading_rays_do():
+    """A higher AGV turning out of its start faced north-east while its way ran east across
+    the crossroad; its heading ray crossed the lower one's lane just ahead of the lower one,
+    which the rays read as already in the crossing, and it drove on into it (crossroad-
+    single-lane seed 0; mirrored here). The paths say where the two meet: the lower one
+    yields."""
+    high = neighbour((-2.0, 0.0, -0.25), v=0.6, prio=2, nid="high", goal=(5.0, 0.0))
+    ctx = ctx_at((0.0, -0.9, math.pi / 2), v=0.6, goal=(0.0, 5.0), agent_id="low",
+                 priority=1, field=narrow_crossroad(), neighbours=[high])
+    dec = PriorityRules(PlannerParams(), ROBOT).decide(ctx)
+    assert dec.mode == plan_types.YIELDING
+    meet = 0.9 - (2 * ROBOT.radius + PlannerParams().agv_margin)   # its way is y = 0
+    assert dec.v_cap <= math.sqrt(2 * PlannerParams().yield_decel * meet) + 1e-9
+    # a higher AGV ahead on our own way, going our way, is no crossing
+    ahead = neighbour((0.0, 1.0, math.pi / 2), v=0.6, prio=2, nid="high", goal=(0.0, 6.0))
+    ctx.neighbours = [ahead]
+    assert PriorityRules(PlannerParams(), ROBOT).decide(ctx).mode == plan_types.DRIVING
+
+
 def test_on_open_ground_nobody_waits_at_a_crossing():
     """Where there is room to pass, V_d and hide get the two past each other: the crossing
     rule is for junctions too narrow for that (the paper's 'terrain limits')."""
@@ -312,6 +331,32 @@ def test_lower_agv_steps_out_of_a_blocked_higher_agvs_lane_and_waits_until_it_pa
     assert fresh.decide(ctx_at((-1.0, 0.05, 0.0), goal=(4.0, 0.0), agent_id="low",
                                priority=1, neighbours=[moving], field=lane)).mode \
         != plan_types.RETREATING
+
+
+def test_a_room_that_is_no_room_any_more_is_searched_again():
+    """Found once, a room can turn out to be none: beyond a wall the camera had not seen
+    yet, or on the higher AGV's way further on than it looked when it was found. An AGV
+    drove to such places and stood in the higher one's way until its wait timed out."""
+    from agv_agent.planner.priority import Retreat
+
+    lane = lane_with_a_bay()
+    high = neighbour((0.0, 0.0, 0.0), v=0.0, prio=2, nid="high", goal=(5.0, 0.0))
+    ctx = ctx_at((0.6, 0.05, math.pi), goal=(-3.0, 0.0), agent_id="low", priority=1,
+                 neighbours=[high], field=lane)
+    in_bay = lambda p: 1.2 < p[0] < 2.2 and p[1] > 0.5     # noqa: E731
+    # on its way on (while we wait there, even); behind the lane's wall (on the way there)
+    for stale, waiting in (((3.0, 0.0), True), ((1.7, -1.5), False)):
+        rules = PriorityRules(PlannerParams(), ROBOT)
+        rules.retreat = Retreat("high", np.array(stale), np.array([1.0, 0.0]), 0.0,
+                                waiting=waiting, rank=(2, "high"))
+        dec = rules.decide(ctx)
+        assert dec.mode == plan_types.RETREATING and in_bay(dec.goal), stale
+    # a room that is still room is kept while waiting there
+    rules.retreat.waiting, spot = True, rules.retreat.target.copy()
+    ctx.pose = np.array([spot[0], spot[1], -math.pi / 2])
+    ctx.t = 5.0
+    assert rules.decide(ctx).mode == plan_types.YIELDING
+    assert np.array_equal(rules.retreat.target, spot)
 
 
 def test_in_the_open_a_blocked_higher_agv_goes_round_and_nobody_steps_aside():
@@ -614,8 +659,8 @@ def test_the_lane_of_a_higher_agv_near_its_goal_runs_to_that_goal():
     assert dec.mode == plan_types.RETREATING and dec.goal is not None
     # the spot it drives to is clear of the higher AGV's way to its goal (its path on the
     # 0.1 m navigation grid, within a cell of the straight segment here)
-    from agv_agent.planner.priority import point_segment_distance
-    clear = point_segment_distance(np.asarray(dec.goal), (0.0, 0.0), goal)
+    from agv_agent.planner.room import polyline_distance
+    clear = polyline_distance(dec.goal[0], dec.goal[1], np.array([(0.0, 0.0), goal]))
     assert clear >= 2 * ROBOT.radius + PlannerParams().make_way_gap - 0.1
     # beyond the goal (the lower AGV parked at its own, next in the column) nothing to do
     past = ctx_at((0.5, 1.6, 0.0), goal=(0.5, 1.6), agent_id="low", priority=1,
@@ -732,3 +777,4 @@ def test_two_agvs_that_make_room_for_the_same_one_never_wait_for_each_other():
                                          field=field_of([Box((0.5, 0.7), (4.0, 1.0)),
                                                          Box((0.5, -0.7), (4.0, 1.0))])))
     assert dec is not None and dec.rank == (2, "b")
+
