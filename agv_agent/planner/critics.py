@@ -89,6 +89,18 @@ def map_cell_error(field) -> float:
     return field.resolution * _HALF_DIAG if error is None else float(error)
 
 
+def clearance_limit(here, margin):
+    """(deep, limit): how far below the margin (negative) a way may take the footprint, for a
+    clearance beyond the margin `here` now. Inside the margin already (pushed in, or map
+    noise) a way may dip 1 cm deeper (a tangential pass along a pillar first gets a little
+    closer), but never below half the margin: the slack is granted anew every cycle, so
+    without the floor the AGV sinks in step by step. Deeper than the floor (pushed in,
+    `deep`): only not deeper than now."""
+    floor = -0.5 * np.asarray(margin, dtype=float)
+    deep = here < floor
+    return deep, np.where(deep, here - 0.002, np.minimum(0.0, np.maximum(here - 0.01, floor)))
+
+
 class HeadingCritic(Critic):
     """heading(v, w) = pi - |angle between the end heading and the bearing to the goal|.
 
@@ -200,11 +212,26 @@ class ObstacleCritic(Critic):
         share = np.clip(np.abs(v) / self.robot.v_max, 0.0, 1.0)
         return self.rest_margin + (self.margin - self.rest_margin) * share
 
+    def rest_margin_for(self, field) -> float:
+        """The margin at rest on this map: an exact floor plan is absolute and the pose
+        belief is not; the AGV's own map was built from that same belief, so most of its
+        error is shared with the map's (a floor plan states its error)."""
+        return self.margin_min_own_map if getattr(field, "error", None) is None \
+            else self.margin_min
+
+    def way_clear(self, ctx, x, y) -> bool:
+        """Could a slow sample drive through the points (x, y), as far as the map goes? The
+        rule of `prepare` at the rest margin: turning on the spot to face a way the samples
+        may not take left an AGV beside a rack corner creeping at 1 cm/s and turning back."""
+        margin = self.rest_margin_for(ctx.field)
+        inflate = self.robot.radius + margin + map_cell_error(ctx.field)
+        here = float(field_lookup(ctx.field, np.array([ctx.pose[0]]),
+                                  np.array([ctx.pose[1]]))[0]) - inflate
+        _, limit = clearance_limit(here, margin)
+        return bool(np.all(field_lookup(ctx.field, x, y) - inflate >= limit))
+
     def prepare(self, ctx, cand):
-        # an exact floor plan is absolute and the pose belief is not; the AGV's own map was
-        # built from that same belief, so most of its error is shared with the map's
-        own_map = getattr(ctx.field, "error", None) is None     # (a floor plan states its error)
-        self.rest_margin = self.margin_min_own_map if own_map else self.margin_min
+        self.rest_margin = self.rest_margin_for(ctx.field)
         margin = self.margins(cand.v)                                   # (S,)
         inflate = self.robot.radius + margin
         # The field measures to the nearest occupied cell *centre*; the obstacle may fill that
@@ -215,15 +242,8 @@ class ObstacleCritic(Critic):
         map_inflate = inflate + map_cell_error(ctx.field)
         x0, y0, th0 = (float(a) for a in ctx.pose)
         here = float(field_lookup(ctx.field, np.array([x0]), np.array([y0]))[0]) - map_inflate
-        # inside the margin already (pushed in, or map noise): a sample may dip 1 cm deeper
-        # (a tangential pass along a pillar first gets a little closer), but never below half
-        # the margin: the slack is granted anew every cycle, so without the floor the AGV
-        # sinks in step by step. Deeper than the floor (pushed in): only not deeper than now.
-        floor = -0.5 * margin
         self.here = here                                                # (S,) each its margin
-        self.deep = here < floor
-        self.limit = np.where(self.deep, here - 0.002,
-                              np.minimum(0.0, np.maximum(here - 0.01, floor)))
+        self.deep, self.limit = clearance_limit(here, margin)
         self.per_step = (field_lookup(ctx.field, cand.traj[:, :, 0], cand.traj[:, :, 1])
                          - map_inflate[:, None])
         self.clear = self.per_step.min(axis=1)

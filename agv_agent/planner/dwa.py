@@ -100,6 +100,10 @@ class DwaCore:
                       samples=np.stack([v, w], axis=1) if raw is not None else None)
         return plan, found
 
+    def critic(self, name: str) -> Critic | None:
+        """The critic of that name, if the planner has it."""
+        return next((c for c in self.critics if c.name == name), None)
+
     def escape(self, ctx, cand) -> np.ndarray | None:
         """The first critic's escape preference, if any critic has one now."""
         for c in self.critics:
@@ -203,11 +207,11 @@ class DwaPlanner:
         s = np.linspace(0.1, length, 6)
         x = ctx.pose[0] + s * math.cos(heading)
         y = ctx.pose[1] + s * math.sin(heading)
-        # the bare radius for the map: the path's direction there came with a sight line, a
-        # door post already inside the margin must not forbid facing the door, and a lane as
-        # wide as the AGV plus the map's error dips into the margin somewhere (judged by the
-        # margin, an AGV in crossroad-single-lane on camera maps never turned into its lane)
-        if np.any(field_lookup(ctx.field, x, y) < self.robot.radius):
+        # the map as the obstacle critic's slow samples see it (a door post already inside
+        # the margin forbids only a way deeper into it); the bare radius without that critic
+        clear = self.core.critic("dist")
+        if not (clear.way_clear(ctx, x, y) if clear is not None
+                else np.all(field_lookup(ctx.field, x, y) >= self.robot.radius)):
             return False
         need = self.robot.radius + self.p.safety_margin
         for nb in ctx.neighbours:

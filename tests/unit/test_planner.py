@@ -778,3 +778,21 @@ def test_two_agvs_that_make_room_for_the_same_one_never_wait_for_each_other():
                                                          Box((0.5, -0.7), (4.0, 1.0))])))
     assert dec is not None and dec.rank == (2, "b")
 
+
+
+def test_turning_on_the_spot_faces_only_a_way_the_samples_may_drive():
+    """Turning in place checked the way at the bare radius while the samples keep the margin
+    and half a cell more: beside a rack corner the AGV turned to face a way it could not take,
+    crept at 1 cm/s and turned back (warehouse-16, camera maps). A way that dips into the
+    margin is not free; one that keeps the clearance it has is, even inside the margin."""
+    wall = Box((0.0, 0.5), (6.0, 1.0))                 # its face along y = 0
+    fld = field_of([wall])
+    planner = make_planner("improved")
+    dip = math.atan2(0.03, 0.6)                        # 3 cm closer over the 0.6 m way
+    outside = ctx_at((0.0, -0.26, 0.0), field=fld)     # just beyond radius + margin + error
+    assert planner.way_free(outside, 0.0)
+    assert not planner.way_free(outside, dip)          # beyond the bare radius all the way
+    inside = ctx_at((0.0, -0.22, 0.0), field=fld)      # pushed into the margin already
+    assert planner.way_free(inside, 0.0)
+    assert not planner.way_free(inside, dip)
+    assert planner.way_free(inside, -0.3)              # away from the wall
