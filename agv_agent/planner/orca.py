@@ -81,8 +81,6 @@ class OrcaPlanner:
                       if floor.map_kind == "prior" else None)
         self.map_polygons: list[np.ndarray] = []
         self.map_id = None              # id of the field the camera polygons come from
-        self.sim = None
-        self.sim_key = None             # (map, passive neighbours) the simulator was built for
         self.stalls = 0
         self.arrived = False
 
@@ -97,23 +95,18 @@ class OrcaPlanner:
         return self.map_polygons
 
     def simulator(self, ctx: plan_types.PlanContext, passive) -> object:
-        """The RVO2 simulator with this cycle's obstacles, rebuilt only when they changed
-        (RVO2 cannot remove an obstacle); its agents are added anew every cycle."""
-        polys = self.static_polygons(ctx.field)
-        key = (id(polys) if self.prior is not None else self.map_id,
-               tuple((nb.id, round(nb.pose[0], 3), round(nb.pose[1], 3), round(nb.radius, 3))
-                     for nb in passive))
-        if self.sim is None or key != self.sim_key:
-            sim = self._rvo.RVOSimulator()
-            for poly in [self.edge, *polys, *(disc_polygon(nb.pose[0], nb.pose[1], nb.radius,
-                                                           self.sides) for nb in passive)]:
-                sim.add_obstacle([(float(x), float(y)) for x, y in poly])
-            sim.process_obstacles()
-            self.sim, self.sim_key = sim, key
-        else:
-            self.sim.clear_agents()
-        self.sim.set_time_step(float(ctx.dt))
-        return self.sim
+        """An RVO2 simulator with this cycle's obstacles and no agents yet, built anew every
+        cycle. One kept while the obstacles stayed the same, its agents cleared each cycle,
+        made the plans depend on what the process had run before: the same lockstep run
+        touched or not, and arrived or not, by the runs before it in an eval's worker."""
+        sim = self._rvo.RVOSimulator()
+        for poly in [self.edge, *self.static_polygons(ctx.field),
+                     *(disc_polygon(nb.pose[0], nb.pose[1], nb.radius, self.sides)
+                       for nb in passive)]:
+            sim.add_obstacle([(float(x), float(y)) for x, y in poly])
+        sim.process_obstacles()
+        sim.set_time_step(float(ctx.dt))
+        return sim
 
     # -------------------------------------------------------------- plan
     def preferred_velocity(self, ctx: plan_types.PlanContext, stopped) -> np.ndarray:

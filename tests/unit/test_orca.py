@@ -197,3 +197,18 @@ def test_a_mirror_symmetric_crossing_stalls_orca_side_by_side_without_touching()
                      "orca")
     assert not s["collisions"] and s["min_separation_m"] > 0.05
     assert arrival_times(s) == {"agv1": None, "agv2": None}
+
+
+def test_an_orca_run_is_the_same_whatever_ran_before_it_in_the_process():
+    """Lockstep runs are deterministic, ORCA's too. One RVO2 simulator kept from cycle to
+    cycle (its agents cleared) made the plans depend on the process's history: in an eval's
+    worker the same crossing touched or did not, depending on the runs before it."""
+    from world_sim.crossings import CASES
+
+    cross, corridor = CASES["cross"][0](0), CASES["corridor"][0](3)
+    first = lockstep_run(cross, "orca")
+    lockstep_run(corridor, "orca")
+    again = lockstep_run(cross, "orca")
+    keys = ("makespan_s", "collisions", "min_separation_m", "agents")
+    assert {k: first[k] for k in keys} == {k: again[k] for k in keys}
+    assert first["success"] and not first["collisions"]
