@@ -409,7 +409,7 @@ class PriorityRules:
             return
         move.searched = ctx.t
         move.target = self.room(ctx, nb, way)
-        move.waiting = move.waiting and valid
+        move.waiting = False
 
     def _drive_out(self, ctx, move) -> Decision:
         """Make-way and retreat alike: drive to `move.target` (turning in place first), then

@@ -23,18 +23,29 @@ from agv_agent.planner.critics import field_lookup
 
 
 def polyline_distance(px: np.ndarray, py: np.ndarray, line: np.ndarray) -> np.ndarray:
-    """Distance from points (any shape) to a polyline (K, 2); inf for an empty line."""
-    best = np.full(np.shape(px), np.inf)
+    """Distance from points (any shape) to a polyline (K, 2); inf for an empty line. All
+    segments at once, points in blocks: the crossing rule asks this of every higher AGV's
+    way every cycle, and a Python loop over the segments cost a millisecond a call."""
+    px, py = np.asarray(px, dtype=float), np.asarray(py, dtype=float)
     line = np.asarray(line, dtype=float).reshape(-1, 2)
+    if len(line) == 0:
+        return np.full(px.shape, np.inf)
     if len(line) == 1:
         return np.hypot(px - line[0, 0], py - line[0, 1])
-    for a, b in zip(line[:-1], line[1:], strict=True):
-        ab = b - a
-        denom = float(ab @ ab)
-        t = 0.0 if denom < 1e-12 else np.clip(((px - a[0]) * ab[0] + (py - a[1]) * ab[1])
-                                              / denom, 0.0, 1.0)
-        np.minimum(best, np.hypot(px - (a[0] + t * ab[0]), py - (a[1] + t * ab[1])), out=best)
-    return best
+    a, ab = line[:-1], np.diff(line, axis=0)                 # (M, 2) segment starts, runs
+    denom = (ab[:, None, :] @ ab[:, :, None])[:, 0, 0]    # as `ab @ ab`, to the last bit
+    short = denom < 1e-12
+    safe = np.where(short, 1.0, denom)
+    x, y = px.ravel(), py.ravel()
+    out = np.empty(x.shape)
+    step = max(1, 4096 // len(a))             # blocks of points: small temporaries
+    for s in range(0, len(x), step):
+        rx = x[s:s + step, None] - a[:, 0]
+        ry = y[s:s + step, None] - a[:, 1]
+        t = np.where(short, 0.0, np.clip((rx * ab[:, 0] + ry * ab[:, 1]) / safe, 0.0, 1.0))
+        out[s:s + step] = np.hypot(x[s:s + step, None] - (a[:, 0] + t * ab[:, 0]),
+                                   y[s:s + step, None] - (a[:, 1] + t * ab[:, 1])).min(axis=1)
+    return out.reshape(px.shape)
 
 
 def room_target(field: DistanceField, me, r_me: float, other, r_other: float, way,
