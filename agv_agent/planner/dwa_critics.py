@@ -40,7 +40,7 @@ CRITICS = {
     "agv_reach": CriticSpec(None, lambda p, robot, weight, _: ReachRegionCritic(
         robot, p.reach_time, p.agv_margin, p.stale_after_s, p.yield_margin, p.stale_forget_s,
         p.prioritised_regions, p.brake_share, p.least_bad_tol, p.approach_tol,
-        away_tol=p.away_tol)),
+        away_tol=p.away_tol, escape_speed=p.make_way_speed)),
 }
 SCORED = tuple(name for name, spec in CRITICS.items() if spec.weight is not None)
 

@@ -187,8 +187,10 @@ class ReachRegionCritic(Critic):
                  stale_forget_s: float = 3.0, prioritised: bool = True,
                  brake_share: float = 0.75, least_bad_tol: float = 0.005,
                  approach_tol: float = 0.001, rest_speed: float = 0.02,
-                 away_tol: float = 0.01, standing_speed: float = STANDING_SPEED):
+                 away_tol: float = 0.01, standing_speed: float = STANDING_SPEED,
+                 escape_speed: float = 0.25):
         super().__init__(0.0)
+        self.escape_speed = escape_speed
         self.away_tol = away_tol
         self.standing_speed = standing_speed
         self.prioritised = prioritised
@@ -253,6 +255,11 @@ class ReachRegionCritic(Critic):
                 braking = cand.v <= float(cand.v.min()) + 1e-9
                 floor_best = float(depth[braking].min())
                 allowed = braking & (depth <= floor_best + self.least_bad_tol)
+                if abs(nb.v) < self.escape_speed:
+                    # it is held up itself, often by us inside its way: braking alone kept us
+                    # turning on the spot while it crept round us at 4 cm, both for 10 s
+                    # (swap-7-4); driving out of its region ends that
+                    allowed |= self.escaping(region, need, px, py, tau + age, ctx.pose, cand)
                 radii = self.robot.radius + nb.radius
                 gap = d_s - radii
                 # we can stop now, and it stands (or creeps: one that drives apart from us
@@ -298,6 +305,18 @@ class ReachRegionCritic(Critic):
         self.mask = bad
         if self.away is not None and np.any(~bad & (np.abs(cand.v) >= self.rest_speed)):
             self.away = None                  # a sample drives: the scores choose
+
+    def escaping(self, region, need, px, py, tau, pose, cand) -> np.ndarray:
+        """Samples that drive out of a neighbour's region (inflated by `need`): at every
+        time tau no deeper in the region as it is then than standing here would be, and at
+        the end of the interval a centimetre less deep. Compared time by time, not by the
+        deepest point: already inside, that point is where the AGV stands now, the same for
+        every sample, and a deepest-point rule admits driving on beside the neighbour."""
+        per = need - region.distance(px, py, tau)                       # (S, K)
+        now = need - region.distance(np.full((1, len(tau)), pose[0]),
+                                     np.full((1, len(tau)), pose[1]), tau)[0]   # (K,)
+        return (np.abs(cand.v) >= self.rest_speed) & np.all(per <= now[None, :] + 1e-4, axis=1) \
+            & (per[:, -1] < now[-1] - 0.01)
 
     def escape(self, ctx, cand):
         """Inside the margin of an AGV at rest with nothing that drives away from it: the

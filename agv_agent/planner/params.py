@@ -87,7 +87,8 @@ class PlannerParams:
     way_length: float = 6.0          # how much of a higher AGV's way it keeps out of [m]
     make_way_range: float = 1.6      # a higher AGV this close (centre) with us in its way... [m]
     make_way_gap: float = 0.25       # ...its lane is r1 + r2 + this wide on each side [m]
-    make_way_speed: float = 0.25     # ...and it is this slow (blocked): step out of its lane [m/s]
+    make_way_speed: float = 0.25     # ...and it is this slow (blocked): step out of its lane;
+                                     #   inside the region of one this slow, drive out of it [m/s]
     make_way_timeout_s: float = 15.0 # give up making way for one neighbour after this [s]
     yield_timeout_s: float = 25.0    # give up waiting/retreating for one neighbour after this [s]
     priority_cooldown_s: float = 5.0 # ...and ignore that conflict for this long [s]

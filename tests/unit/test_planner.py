@@ -725,6 +725,32 @@ def test_nose_to_nose_inside_the_margin_an_agv_turns_away_and_drives_off():
         assert gap.min() >= np.hypot(*pose[:2] - (0.45, 0.0)) - PlannerParams().away_tol
 
 
+def test_inside_the_region_of_a_creeping_higher_agv_the_lower_one_drives_out_of_it():
+    """swap-7-4: the highest AGV crept round a lower one at rest 4 cm apart, both for 10 s;
+    braking alone (standing still) was all the lower one might do. It now drives out of the
+    region, never deeper in it at any time than standing would be; beside a fast one, it
+    still only brakes."""
+    from agv_agent.planner.multi_agv import ReachRegion
+
+    p = PlannerParams()
+    me = (0.0, 0.0, 0.0)                                  # facing away from its way
+    need = 2 * ROBOT.radius + p.agv_margin + p.yield_margin
+    for v_nb, drives in ((0.15, True), (0.6, False)):
+        nb = neighbour((-0.45, -0.1, math.pi / 2), v=v_nb, prio=2, nid="hi", goal=(-0.45, 8.0))
+        plan = make_planner("improved", p).plan(ctx_at(me, goal=(8.0, 0.0), priority=1,
+                                                       neighbours=[nb]))
+        assert (plan.v > 0.0) == drives, (v_nb, plan.v)
+        if drives:
+            region = ReachRegion.from_neighbour(nb, p.stale_after_s, ROBOT.v_max)
+            k = int(round(p.reach_time / 0.1))
+            tau = 0.1 * np.arange(1, k + 1) + nb.age_s
+            traj = plan.trajectory[None, :k]
+            deep = need - region.distance(traj[..., 0], traj[..., 1], tau)[0]
+            stand = need - region.distance(np.zeros((1, k)), np.zeros((1, k)), tau)[0]
+            assert stand[0] > 0.0                          # it starts inside the region
+            assert (deep <= stand + 1e-4).all() and deep[-1] < stand[-1] - 0.01
+
+
 def test_moving_away_never_closes_on_the_other():
     from agv_agent.planner.multi_agv import moving_away
     pose = np.array([0.0, 0.0, 0.0])
