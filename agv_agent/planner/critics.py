@@ -112,35 +112,55 @@ class HeadingCritic(Critic):
 
     name = "heading"
 
-    def __init__(self, scale: float, robot: RobotParams, distance: float = 0.0):
+    def __init__(self, scale: float, robot: RobotParams, distance: float = 0.0,
+                 tight_clearance: float = 0.0, tight_time: float = 1.0,
+                 tight_min: float = 0.5):
         super().__init__(scale)
         # the AGV counts as arrived within half the tolerance (DwaPlanner.at_goal): a sample
         # that passes that close to the goal has done all heading can ask of it
         self.capture = 0.5 * robot.goal_tolerance
         self.distance = distance
         self.radius = robot.radius
+        self.tight_clearance = tight_clearance
+        self.tight_time = tight_time
+        self.tight_min = tight_min
 
-    def judged_pose(self, cand) -> tuple[np.ndarray, np.ndarray]:
-        """(S, 3) where each sample is judged: `distance` of travel along its way (the
-        rollout, then straight on), so that fast and slow samples are compared at one place
-        ahead; the rollout's end without a distance. Also the (S, 3) poses where the straight
-        run begins (the same poses without a distance)."""
+    def distance_for(self, ctx) -> float:
+        """How far on the samples are judged this cycle: `distance`, and in tight quarters
+        (the map within `tight_clearance` of the footprint) the travel of `tight_time` at the
+        speed now, down to `tight_min`. Judged a metre on, the path already pointed round an
+        aisle's end: a slow AGV off the centre line turned early into the inner wall's margin
+        and crept round the corner (12 s for 1.4 m); at speed it needs the metre to brake."""
+        if ctx is None or self.tight_clearance <= 0.0:
+            return self.distance
+        clear = float(field_lookup(ctx.field, np.array([ctx.pose[0]]),
+                                   np.array([ctx.pose[1]]))[0]) - self.radius
+        if clear >= self.tight_clearance:
+            return self.distance
+        return min(self.distance, max(self.tight_min, abs(ctx.v) * self.tight_time))
+
+    def judged_pose(self, cand, ctx=None) -> tuple[np.ndarray, np.ndarray]:
+        """(S, 3) where each sample is judged: `distance_for(ctx)` of travel along its way
+        (the rollout, then straight on), so that fast and slow samples are compared at one
+        place ahead; the rollout's end without a distance. Also the (S, 3) poses where the
+        straight run begins (the same poses without a distance)."""
         if self.distance <= 0.0 or cand.turn_steps is None:
             end = cand.traj[:, -1, :]
             return end, end
+        distance = self.distance_for(ctx)
         idx = np.arange(len(cand.v))
         speed = np.maximum(np.abs(cand.v) * cand.dt, 1e-9)        # travel per period
-        k = np.minimum(np.ceil(self.distance / speed), cand.turn_steps).astype(int) - 1
+        k = np.minimum(np.ceil(distance / speed), cand.turn_steps).astype(int) - 1
         base = cand.traj[idx, k, :]
         pose = base.copy()
-        run = np.maximum(self.distance - speed * (k + 1), 0.0)   # straight on past the turn
+        run = np.maximum(distance - speed * (k + 1), 0.0)        # straight on past the turn
         sign = np.where(cand.v < 0.0, -1.0, 1.0)
         pose[:, 0] += sign * run * np.cos(pose[:, 2])
         pose[:, 1] += sign * run * np.sin(pose[:, 2])
         return pose, base
 
     def score(self, ctx, cand):
-        end, base = self.judged_pose(cand)
+        end, base = self.judged_pose(cand, ctx)
         aim = ctx.goal if cand.aim is None else cand.aim
         bearing = np.arctan2(aim[1] - end[:, 1], aim[0] - end[:, 0])
         if cand.guide is not None:

@@ -32,7 +32,8 @@ def _dist(p, robot, weight, agv_discs):
 
 CRITICS = {
     "heading": CriticSpec(0.5, lambda p, robot, weight, _: HeadingCritic(
-        weight, robot, p.turn_distance)),
+        weight, robot, p.turn_distance, p.tight_clearance, p.tight_lookahead_s,
+        p.turn_distance_min)),
     "dist": CriticSpec(0.2, _dist),
     "vel": CriticSpec(0.1, lambda p, robot, weight, _: VelocityCritic(weight)),
     "hide": CriticSpec(0.2, lambda p, robot, weight, _: HideCritic(

@@ -69,6 +69,19 @@ def test_a_one_lane_aisle_stand_off_resolves(seed):
     assert any("retreating" in m or "yielding" in m for m in modes.values())
 
 
+def test_a_lone_agv_leaves_a_one_lane_aisle_round_its_end_without_creeping():
+    """Off the aisle's centre line, with its goal just round the aisle's end: judged a metre
+    on, the heading pointed round the corner already, the AGV turned early into the inner
+    wall's margin and crept round it, 11 s for 1.8 s of bound (crossings aisle-1 seed 3,
+    where an AGV retreated so for a higher one)."""
+    data = CASES["aisle-1"][0](3)
+    data["agents"] = [{"id": "agv1", "start": [2.0, -0.1], "goal": [3.45, -0.56],
+                       "priority": 1}]
+    s, _ = run(parse_scenario(data, "aisle-exit").with_overrides(mapping="prior"))
+    assert s["success"] and s["collisions"] == []
+    assert s["efficiency"] <= 2.5, s["efficiency"]
+
+
 def test_sixteen_agvs_cross_a_warehouse_without_a_stand_off():
     """warehouse-16 seed 2 stood for good: two AGVs 2 cm apart, each only allowed to turn on
     the spot, and a cluster of three at a junction. Every AGV must arrive, near the bound."""
