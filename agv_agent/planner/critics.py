@@ -131,7 +131,7 @@ class HeadingCritic(Critic):
         speed now, down to `tight_min`. Judged a metre on, the path already pointed round an
         aisle's end: a slow AGV off the centre line turned early into the inner wall's margin
         and crept round the corner (12 s for 1.4 m); at speed it needs the metre to brake."""
-        if ctx is None or self.tight_clearance <= 0.0:
+        if self.tight_clearance <= 0.0:
             return self.distance
         clear = float(field_lookup(ctx.field, np.array([ctx.pose[0]]),
                                    np.array([ctx.pose[1]]))[0]) - self.radius
@@ -139,7 +139,7 @@ class HeadingCritic(Critic):
             return self.distance
         return min(self.distance, max(self.tight_min, abs(ctx.v) * self.tight_time))
 
-    def judged_pose(self, cand, ctx=None) -> tuple[np.ndarray, np.ndarray]:
+    def judged_pose(self, cand, ctx) -> tuple[np.ndarray, np.ndarray]:
         """(S, 3) where each sample is judged: `distance_for(ctx)` of travel along its way
         (the rollout, then straight on), so that fast and slow samples are compared at one
         place ahead; the rollout's end without a distance. Also the (S, 3) poses where the

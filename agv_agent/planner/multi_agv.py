@@ -313,8 +313,7 @@ class ReachRegionCritic(Critic):
         deepest point: already inside, that point is where the AGV stands now, the same for
         every sample, and a deepest-point rule admits driving on beside the neighbour."""
         per = need - region.distance(px, py, tau)                       # (S, K)
-        now = need - region.distance(np.full((1, len(tau)), pose[0]),
-                                     np.full((1, len(tau)), pose[1]), tau)[0]   # (K,)
+        now = need - region.distance(np.array([[pose[0]]]), np.array([[pose[1]]]), tau)[0]
         return (np.abs(cand.v) >= self.rest_speed) & np.all(per <= now[None, :] + 1e-4, axis=1) \
             & (per[:, -1] < now[-1] - 0.01)
 
