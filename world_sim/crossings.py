@@ -98,6 +98,16 @@ def corridor(seed: int) -> dict:
                      agents)
 
 
+START_GAP = 2 * RADIUS + 0.2    # room to turn on the spot beside a neighbour [m]
+GOAL_GAP = 4 * RADIUS + 0.2     # an AGV fits between two arrived ones (as generate.py) [m]
+
+
+def _apart(start, goal, agents) -> bool:
+    """start and goal far enough from every placed agent's start and goal."""
+    return all(math.dist(start, a["start"]) >= START_GAP and
+               math.dist(goal, a["goal"]) >= GOAL_GAP for a in agents)
+
+
 def _door_wall(door: float, span: float = 5.0, thick: float = 0.2):
     """A wall along x = 0 from y = -span to span with a door of width `door` at y = 0."""
     seg = span - door / 2
@@ -111,10 +121,16 @@ def _door_case(seed: int, stream: int, door: float, n_lo: int, n_hi: int, name: 
     agents = []
     for i in range(n):
         west = i % 2 == 0
-        y = rng.uniform(-2.5, 2.5)
-        x = 2.5 + rng.uniform(0, 1.5)
-        start = (-x if west else x, y)
-        goal = (x if west else -x, rng.uniform(-2.5, 2.5))
+        for _ in range(50):
+            # starts and goals drawn independently clashed: two goals 0.3 m apart made a
+            # floor nobody can finish (doorway seed 500). Redrawn only on a clash, so floors
+            # without one are as before
+            y = rng.uniform(-2.5, 2.5)
+            x = 2.5 + rng.uniform(0, 1.5)
+            start = (-x if west else x, y)
+            goal = (x if west else -x, rng.uniform(-2.5, 2.5))
+            if _apart(start, goal, agents):
+                break
         agents.append(_agent(i, start, goal, n - i))
     return _scenario(f"{name}-{n}-{seed}", f"{n} AGVs cross a wall through {what} (seed "
                      f"{seed})", seed, (-5.0, -5.0, 5.0, 5.0), _door_wall(door), agents)

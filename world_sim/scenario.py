@@ -357,6 +357,7 @@ def parse_scenario(data: dict, source: str = "<scenario>") -> Scenario:
             warnings.append(f"{source}: radio.comm_range {comm_range} <= 2 * camera range_max "
                             f"{r_s} of {a.id}: the paper assumes r_c > 2 r_s")
             break
+    warnings += _crowded_goals(source, agents)
     return Scenario(name, description, duration, seed, bounds, control_hz, physics_hz,
                     comm_range, radio_kind, tuple(obstacles), tuple(agents), faults,
                     source, tuple(warnings))
@@ -377,6 +378,26 @@ def _check_placement(source, path, a: AgentSpec, bounds, obstacles, placed):
         d = math.hypot(a.start[0] - other.start[0], a.start[1] - other.start[1])
         if d < r + other.robot.radius:
             raise _err(source, f"{path}.start", f"overlaps the start of {other.id!r}")
+        g = math.dist(a.goal, other.goal)
+        if g + a.robot.goal_tolerance + other.robot.goal_tolerance < r + other.robot.radius:
+            raise _err(source, f"{path}.goal", f"{g:.3f} m from the goal of {other.id!r}: "
+                       f"the two AGVs can never both be at their goals; move one goal at "
+                       f"least {r + other.robot.radius:.2f} m from the other")
+
+
+def _crowded_goals(source, agents) -> list[str]:
+    """Goals closer than the two footprints: both AGVs can arrive only at the edge of their
+    goal tolerance, past each other's safety margins, and the second may never count as
+    arrived."""
+    out = []
+    for i, a in enumerate(agents):
+        for b in agents[:i]:
+            g = math.dist(a.goal, b.goal)
+            if g < a.robot.radius + b.robot.radius:
+                out.append(f"{source}: the goals of {b.id} and {a.id} are {g:.2f} m apart, "
+                           f"closer than their footprints "
+                           f"({a.robot.radius + b.robot.radius:.2f} m): one may never arrive")
+    return out
 
 
 def builtin_names() -> list[str]:

@@ -6,6 +6,7 @@ import pytest
 from agv_tools.evaluate import table
 
 from agv_agent.protocol import NEAR_MARGIN
+from world_sim.crossings import CASES, RADIUS
 from world_sim.generate import random_pillars, with_dropouts
 from world_sim.scenario import parse_scenario
 from world_sim.sim import WorldSim
@@ -76,3 +77,16 @@ def test_eval_table_aggregates_runs():
     assert math.isclose(t["success_rate"], 1 / 3, abs_tol=1e-3)
     assert t["collisions"] == 2 and t["min_separation_m"] == -0.1
     assert t["makespan_s_mean"] == 10.0 and t["path_length_m_mean"] == 4.0
+
+
+def test_crossings_floors_leave_room_at_every_goal_and_start():
+    # a doorway floor with two goals 0.3 m apart timed out: nobody can finish such a floor
+    for name, (make, _) in CASES.items():
+        for seed in list(range(40)) + list(range(500, 540)):
+            data = make(seed)
+            sc = parse_scenario(data, name)
+            assert not sc.warnings, (name, seed, sc.warnings)
+            for i, a in enumerate(sc.agents):
+                for b in sc.agents[:i]:
+                    assert math.dist(a.goal, b.goal) >= 2 * RADIUS + 0.2, (name, seed)
+                    assert math.dist(a.start[:2], b.start[:2]) >= 2 * RADIUS + 0.1, (name, seed)

@@ -120,6 +120,8 @@ WRONG_SHAPES = [
      "agents[1].start"),
     (lambda s: s + '\n[[agents]]\nid = "a1"\nstart = [3.0, 1.0]\ngoal = [2.0, 8.0]\n',
      "agents[1].id"),
+    (lambda s: s + '\n[[agents]]\nid = "a2"\nstart = [3.0, 1.0]\ngoal = [9.0, 8.95]\n',
+     "agents[1].goal"),
     (lambda s: s.replace('type = "cylinder"', 'type = "sphere"'), "obstacles[0].type"),
     (lambda s: s + "\n[robot]\nradius = -1\n", "robot"),
     (lambda s: s + "\n[robot]\nwheel_size = 1\n", "robot.wheel_size"),
@@ -135,6 +137,15 @@ def test_bad_input_names_file_and_key(tmp_path, edit, key):
         _load(tmp_path, edit(BASE))
     msg = str(exc.value)
     assert "bad.toml" in msg and f": {key}" in msg and "\n" not in msg
+
+
+def test_goals_closer_than_two_footprints_are_warned_about(tmp_path):
+    near = _load(tmp_path, BASE + '\n[[agents]]\nid = "a2"\nstart = [3.0, 1.0]\n'
+                 'goal = [9.0, 8.7]\n')
+    assert any("a1 and a2" in w and "0.30 m apart" in w for w in near.warnings)
+    apart = _load(tmp_path, BASE + '\n[[agents]]\nid = "a2"\nstart = [3.0, 1.0]\n'
+                  'goal = [9.0, 8.5]\n')
+    assert not any("goals" in w for w in apart.warnings)
 
 
 def test_not_toml(tmp_path):
