@@ -78,6 +78,16 @@ def direction_at(pts: np.ndarray, k: int, span: int = 3) -> np.ndarray:
     return d / n if n > 1e-9 else np.array([1.0, 0.0])
 
 
+def earliest_arrival(s: float, v: float, robot: RobotParams) -> float:
+    """The least time to drive s metres from speed v, accelerating at acc_v up to v_max."""
+    a, v_max = robot.acc_v, robot.v_max
+    t_acc = max(v_max - v, 0.0) / a
+    s_acc = 0.5 * (v + v_max) * t_acc
+    if s <= s_acc:
+        return (math.sqrt(v * v + 2.0 * a * s) - v) / a
+    return t_acc + (s - s_acc) / v_max
+
+
 @dataclass
 class Decision:
     """What the rules ask of this cycle: a mode, a speed cap, optionally a temporary goal."""
@@ -471,6 +481,11 @@ class PriorityRules:
                 continue               # following it, or head-on: not a crossing
             t_i = s_i / max(ctx.v, 0.3)
             t_j = s_j / max(nb.v, 0.3)
+            if nb.v < self.p.make_way_speed:
+                # held up, it may go any moment: at 0.3 m/s an AGV waiting beside a one-lane
+                # door for a third one came 5 s off, the lower one drove into the door, and
+                # they met in it (door1-3-4)
+                t_j = min(t_j, earliest_arrival(s_j, max(nb.v, 0.0), self.robot))
             if t_j - t_i > self.p.crossing_time_gap:
                 continue               # we are through long before it arrives
             # the arms leading in, a little before the crossing (the junction itself is its

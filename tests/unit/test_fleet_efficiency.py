@@ -82,6 +82,17 @@ def test_a_lone_agv_leaves_a_one_lane_aisle_round_its_end_without_creeping():
     assert s["efficiency"] <= 2.5, s["efficiency"]
 
 
+def test_a_lower_agv_waits_for_a_higher_one_held_up_beside_a_one_lane_door():
+    """The higher of two AGVs bound through a one-lane door from opposite sides stands beside
+    it while a third goes through. Read as arriving at 0.3 m/s, it came 5 s off: the lower
+    one drove into the door, they met in it, and the lower one stood 8 s before it backed
+    out (efficiency 3.6)."""
+    s, modes = run(crossing("door-1", 4))
+    assert s["success"] and s["collisions"] == [], s["collisions"]
+    assert s["efficiency"] <= 2.5, s["efficiency"]
+    assert "yielding" in modes["agv3"]
+
+
 def test_sixteen_agvs_cross_a_warehouse_without_a_stand_off():
     """warehouse-16 seed 2 stood for good: two AGVs 2 cm apart, each only allowed to turn on
     the spot, and a cluster of three at a junction. Every AGV must arrive, near the bound."""

@@ -13,7 +13,7 @@ from agv_agent.planner import types as plan_types
 from agv_agent.planner.critics import Candidates, Critic
 from agv_agent.planner.dwa import DwaCore
 from agv_agent.planner.multi_agv import HideCritic, ReachRegion, hide_value
-from agv_agent.planner.priority import PriorityRules, goes_first
+from agv_agent.planner.priority import PriorityRules, earliest_arrival, goes_first
 from agv_agent.planner.window import admissible, dynamic_window, sample_grid
 from agv_agent.robot import RobotParams, rollout, unicycle_step
 from agv_agent.obstacles import Bounds, Box, Cylinder
@@ -252,6 +252,19 @@ def test_the_crossing_is_where_the_paths_meet_not_where_the_heading_rays_do():
     ahead = neighbour((0.0, 1.0, math.pi / 2), v=0.6, prio=2, nid="high", goal=(0.0, 6.0))
     ctx.neighbours = [ahead]
     assert PriorityRules(PlannerParams(), ROBOT).decide(ctx).mode == plan_types.DRIVING
+
+
+def test_a_higher_agv_held_up_short_of_a_narrow_crossing_counts_as_starting_now():
+    """Standing 2.5 m short of the crossroad (waiting for a third AGV, turned aside), the
+    higher one can be in the crossing 3 s later; taken at 0.3 m/s it came 7 s off, and the
+    lower one drove in ahead of it (door1-3-4, in a one-lane door)."""
+    held = neighbour((-2.5, 0.0, -math.pi / 2), v=0.0, prio=2, nid="high", goal=(5.0, 0.0))
+    ctx = ctx_at((0.0, -0.9, math.pi / 2), v=0.6, goal=(0.0, 5.0), agent_id="low",
+                 priority=1, field=narrow_crossroad(), neighbours=[held])
+    assert PriorityRules(PlannerParams(), ROBOT).decide(ctx).mode == plan_types.YIELDING
+    assert earliest_arrival(0.32, 0.0, ROBOT) == pytest.approx(0.8)    # 0 -> v_max at 1 m/s^2
+    assert earliest_arrival(2.0, 0.0, ROBOT) == pytest.approx(0.8 + 1.68 / 0.8)
+    assert earliest_arrival(0.8, 0.8, ROBOT) == pytest.approx(1.0)
 
 
 def test_on_open_ground_nobody_waits_at_a_crossing():
