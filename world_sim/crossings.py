@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from world_sim.generate import random_pillars
+from world_sim.generate import goal_gap, random_pillars
 
 OPEN, SINGLE_LANE = "open", "single-lane"
 RADIUS = 0.2
@@ -99,7 +99,7 @@ def corridor(seed: int) -> dict:
 
 
 START_GAP = 2 * RADIUS + 0.2    # room to turn on the spot beside a neighbour [m]
-GOAL_GAP = 4 * RADIUS + 0.2     # an AGV fits between two arrived ones (as generate.py) [m]
+GOAL_GAP = goal_gap(RADIUS)     # [m]
 
 
 def _apart(start, goal, agents) -> bool:

@@ -10,6 +10,11 @@ import math
 import numpy as np
 
 
+def goal_gap(radius: float) -> float:
+    """How far apart generated goals are kept: an AGV fits between two arrived ones."""
+    return 4.0 * radius + 0.2
+
+
 def random_pillars(seed: int, n_agents: int, size: float = 12.0, n_pillars: int | None = None,
                    radius: float = 0.2, duration_s: float = 150.0) -> dict:
     rng = np.random.default_rng([seed, 7])
@@ -20,7 +25,7 @@ def random_pillars(seed: int, n_agents: int, size: float = 12.0, n_pillars: int 
     # crosses the centre, where the pillars are
     phase = rng.uniform(0, 2 * math.pi)
     rim = half - 1.0
-    goal_gap = 4.0 * radius + 0.2      # an AGV fits between two arrived ones
+    gap = goal_gap(radius)
     for i in range(n_agents):
         a = phase + 2 * math.pi * i / n_agents + rng.uniform(-0.15, 0.15)
         for _ in range(50):
@@ -28,7 +33,7 @@ def random_pillars(seed: int, n_agents: int, size: float = 12.0, n_pillars: int 
             # redrawn only on a clash, so fields without one are as before
             b = a + math.pi + rng.uniform(-0.4, 0.4)
             g = (rim * math.cos(b), rim * math.sin(b))
-            if all(math.hypot(g[0] - o["goal"][0], g[1] - o["goal"][1]) >= goal_gap
+            if all(math.hypot(g[0] - o["goal"][0], g[1] - o["goal"][1]) >= gap
                    for o in agents):
                 break
         agents.append({"id": f"agv{i + 1}", "start": [rim * math.cos(a), rim * math.sin(a)],
