@@ -3,7 +3,8 @@
 A critic (Nav2 DWB style) has a `name` and a `scale` (its weight); `prepare(ctx, cand)` runs once
 per cycle, `score(ctx, cand)` returns a raw per-sample array (larger is better, before the sigma
 normalisation) and `illegal(ctx, cand)` returns {constraint name: bool mask} of samples it forbids.
-The core multiplies by the scale and sums; a critic never sees the other critics.
+The core multiplies by `weight(ctx)` (the scale, unless the critic weighs itself by where the AGV
+is) and sums; a critic never sees the other critics.
 """
 from __future__ import annotations
 
@@ -43,6 +44,10 @@ class Critic:
 
     def prepare(self, ctx: PlanContext, cand: Candidates) -> None:
         pass
+
+    def weight(self, ctx: PlanContext) -> float:
+        """The weight of this cycle's score: the scale."""
+        return self.scale
 
     def score(self, ctx: PlanContext, cand: Candidates) -> np.ndarray | None:
         return None
@@ -89,16 +94,20 @@ def map_cell_error(field) -> float:
     return field.resolution * _HALF_DIAG if error is None else float(error)
 
 
-def clearance_limit(here, margin):
+def clearance_limit(here, margin, rest=0.0):
     """(deep, limit): how far below the margin (negative) a way may take the footprint, for a
     clearance beyond the margin `here` now. Inside the margin already (pushed in, or map
     noise) a way may dip 1 cm deeper (a tangential pass along a pillar first gets a little
-    closer), but never below half the margin: the slack is granted anew every cycle, so
-    without the floor the AGV sinks in step by step. Deeper than the floor (pushed in,
-    `deep`): only not deeper than now."""
-    floor = -0.5 * np.asarray(margin, dtype=float)
-    deep = here < floor
-    return deep, np.where(deep, here - 0.002, np.minimum(0.0, np.maximum(here - 0.01, floor)))
+    closer), but never below half of what the margin adds to the `rest` margin: the slack is
+    granted anew every cycle, so without the floor the AGV sinks in step by step, and the rest
+    margin is the bound on the pose belief's error, which no slack may eat (with half of it,
+    a belief 3 cm off let AGVs touch a door post and a rack corner). Deeper than the floor
+    (pushed in, `deep`): only not deeper than now."""
+    margin = np.asarray(margin, dtype=float)
+    floor = -0.5 * (margin - rest)
+    below = here < floor
+    limit = np.where(below, here - 0.002, np.minimum(0.0, np.maximum(here - 0.01, floor)))
+    return here < -0.5 * margin, limit
 
 
 class HeadingCritic(Critic):
@@ -247,7 +256,7 @@ class ObstacleCritic(Critic):
         inflate = self.robot.radius + margin + map_cell_error(ctx.field)
         here = float(field_lookup(ctx.field, np.array([ctx.pose[0]]),
                                   np.array([ctx.pose[1]]))[0]) - inflate
-        _, limit = clearance_limit(here, margin)
+        _, limit = clearance_limit(here, margin, margin)
         return bool(np.all(field_lookup(ctx.field, x, y) - inflate >= limit))
 
     def prepare(self, ctx, cand):
@@ -263,7 +272,7 @@ class ObstacleCritic(Critic):
         x0, y0, th0 = (float(a) for a in ctx.pose)
         here = float(field_lookup(ctx.field, np.array([x0]), np.array([y0]))[0]) - map_inflate
         self.here = here                                                # (S,) each its margin
-        self.deep, self.limit = clearance_limit(here, margin)
+        self.deep, self.limit = clearance_limit(here, margin, self.rest_margin)
         self.per_step = (field_lookup(ctx.field, cand.traj[:, :, 0], cand.traj[:, :, 1])
                          - map_inflate[:, None])
         self.clear = self.per_step.min(axis=1)

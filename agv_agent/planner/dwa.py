@@ -61,7 +61,8 @@ class DwaCore:
         total = np.zeros(v.shape)
         raw = {} if ctx.want_scores else None
         for c in self.critics:
-            if c.scale == 0.0 and raw is None:
+            weight = c.weight(ctx)
+            if weight == 0.0 and raw is None:
                 continue
             s = c.score(ctx, cand)
             if s is None:
@@ -70,7 +71,7 @@ class DwaCore:
                 raw[c.name] = s
             norm = float(s[ok].sum()) if ok.any() else 0.0
             if norm > 0.0:
-                total += (c.scale / norm) * s      # eq 13 sigma, then the weight
+                total += (weight / norm) * s       # eq 13 sigma, then the weight
         n_ok = int(np.count_nonzero(ok))
         found = n_ok > 0
         if found:
@@ -163,11 +164,14 @@ class DwaPlanner:
 
     def at_goal(self, ctx: plan_types.PlanContext) -> bool:
         """Arrival, and it is final: the AGV heads for the goal point itself and counts as
-        arrived within half the goal tolerance (or stopped within all of it); then it stays,
-        whatever odometry or coasting make of the last centimetres."""
+        arrived within half the goal tolerance (or stopped within all of it less the pose
+        belief's error bound, `safety_margin_min`); then it stays, whatever odometry or
+        coasting make of the last centimetres. Stopped 13.9 cm from its goal by its belief
+        and 15.2 cm by the world's, an AGV stood arrived for 100 s that the world never
+        counted as arrived (warehouse-16 seed 5, camera maps)."""
         d = goal_distance(ctx)
         tol = self.robot.goal_tolerance
-        if d <= 0.5 * tol or (d <= tol and abs(ctx.v) < 0.05):
+        if d <= 0.5 * tol or (d <= tol - self.p.safety_margin_min and abs(ctx.v) < 0.05):
             self.arrived = True
         return self.arrived
 
@@ -325,12 +329,13 @@ class BaselinePlanner(DwaPlanner):
 
 class ImprovedPlanner(DwaPlanner):
     """The improved DWA of Section 4: eq 16 with hide, the V_d reachable-region constraint and
-    the priority rules (yield at crossings, retreat from single-lane head-on conflicts)."""
+    the priority rules (yield at crossings, retreat from single-lane head-on conflicts), and,
+    on open floor, the gap it leaves to the higher AGVs (multi_agv.PassingGapCritic)."""
 
     kind = "improved"
     critic_names = tuple(CRITICS)
     weighted_critics = SCORED
-    default_critics = ("heading", "dist", "vel", "hide", "agv_reach")
+    default_critics = ("heading", "dist", "vel", "hide", "gap", "agv_reach")
 
     def __init__(self, params: PlannerParams, robot: RobotParams, floor=None):
         super().__init__(params, robot, build_critics(

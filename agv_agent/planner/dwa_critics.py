@@ -2,11 +2,11 @@
 and `weights` keys select (as Nav2 DWB loads critics by name, each with its `<name>.scale`).
 
     [planner]
-    critics = ["heading", "dist", "vel", "hide", "agv_reach"]   # the improved planner's
-    weights = { heading = 0.5, dist = 0.2, vel = 0.1, hide = 0.2 } # eq 16, the defaults
+    critics = ["heading", "dist", "vel", "hide", "gap", "agv_reach"]   # the improved planner's
+    weights = { heading = 0.5, dist = 0.2, vel = 0.1, hide = 0.2, gap = 0.2 }   # the defaults
 
 `agv_reach` is a constraint (the V_d reachable regions of close neighbours): it has no score
-and takes no weight.
+and takes no weight. `gap` is not the paper's; its weight is ours.
 """
 from __future__ import annotations
 
@@ -14,12 +14,12 @@ from dataclasses import dataclass
 from typing import Callable
 
 from agv_agent.planner.critics import Critic, HeadingCritic, ObstacleCritic, VelocityCritic
-from agv_agent.planner.multi_agv import HideCritic, ReachRegionCritic
+from agv_agent.planner.multi_agv import HideCritic, PassingGapCritic, ReachRegionCritic
 
 
 @dataclass(frozen=True)
 class CriticSpec:
-    weight: float | None     # the paper's weight (eq 13 / 16); None: a constraint, no score
+    weight: float | None     # the default weight (eq 13 / 16: the paper's); None: a constraint
     build: Callable          # (params, robot, weight, agv_discs) -> Critic
 
 
@@ -37,7 +37,10 @@ CRITICS = {
     "dist": CriticSpec(0.2, _dist),
     "vel": CriticSpec(0.1, lambda p, robot, weight, _: VelocityCritic(weight)),
     "hide": CriticSpec(0.2, lambda p, robot, weight, _: HideCritic(
-        weight, p.hide_time, p.hide_constant, p.hide_predict_neighbours)),
+        weight, p.hide_time, p.hide_constant, p.hide_predict_neighbours,
+        open_scale=p.hide_open_weight, room=p.open_room)),
+    "gap": CriticSpec(0.2, lambda p, robot, weight, _: PassingGapCritic(
+        weight, robot.radius, p.gap_cap, p.gap_horizon_s, p.open_room)),
     "agv_reach": CriticSpec(None, lambda p, robot, weight, _: ReachRegionCritic(
         robot, p.reach_time, p.agv_margin, p.stale_after_s, p.yield_margin, p.stale_forget_s,
         p.prioritised_regions, p.brake_share, p.least_bad_tol, p.approach_tol,
@@ -47,7 +50,7 @@ SCORED = tuple(name for name, spec in CRITICS.items() if spec.weight is not None
 
 
 def weight_of(params, name: str) -> float:
-    """The [planner] weights entry for a critic, else its paper weight."""
+    """The [planner] weights entry for a critic, else its default weight."""
     return float(params.weights.get(name, CRITICS[name].weight or 0.0))
 
 

@@ -5,6 +5,10 @@ Zones by the centre distance d_s to a neighbour (r_c: comm range, r_s: sense ran
   r_s < d_s <= r_c -> hide (eq 17) counts it, per sample.
   d_s <= r_s       -> hide still counts it (soft), AND its reachable region for the next interval
                       (from its communicated V_d, inflated by both radii) is a hard constraint.
+
+On open floor (the map at least `open_room` from the AGV's centre) hide weighs more, and the
+`gap` critic scores how widely each sample passes the higher AGVs; in tight quarters the
+priority rules settle who goes first, and both keep out of their way.
 """
 from __future__ import annotations
 
@@ -13,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agv_agent.planner.critics import Candidates, Critic
+from agv_agent.planner.critics import Candidates, Critic, field_lookup
 from agv_agent.planner.priority import PASSIVE, ahead_of
 from agv_agent.planner.types import STANDING_SPEED, NeighbourState, PlanContext
 from agv_agent.robot import RobotParams
@@ -132,18 +136,35 @@ def neighbour_distance(ctx: PlanContext, nb: NeighbourState) -> float:
     return math.hypot(nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1])
 
 
+def room_at(ctx: PlanContext, points) -> np.ndarray:
+    """The map's clearance from points (N, 2) (an AGV's centre: how open the floor is there)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    return field_lookup(ctx.field, pts[:, 0], pts[:, 1])
+
+
 class HideCritic(Critic):
-    """hide(v, w), eq 17, evaluated per sample; H when no AGV is within r_c."""
+    """hide(v, w), eq 17, evaluated per sample; H when no AGV is within r_c. It weighs
+    `open_scale` on open floor (the map at least `room` from the AGV's centre), its scale
+    elsewhere: keeping away from neighbours lets AGVs pass each other where there is room, and
+    in front of a one-lane aisle or door it pushed them into the corners the rules wait at."""
 
     name = "hide"
 
     def __init__(self, scale: float, t: float, constant: float, predict: bool,
-                 min_speed: float = 0.3):
+                 min_speed: float = 0.3, open_scale: float | None = None,
+                 room: float = math.inf):
         super().__init__(scale)
         self.min_speed = min_speed     # at rest the line still points somewhere [m/s]
         self.t = t
         self.constant = constant
         self.predict = predict
+        self.open_scale = self.scale if open_scale is None else float(open_scale)
+        self.room = room
+
+    def weight(self, ctx):
+        if self.open_scale == self.scale or room_at(ctx, ctx.pose[:2])[0] < self.room:
+            return self.scale
+        return self.open_scale
 
     def score(self, ctx, cand):
         pts = []
@@ -166,6 +187,58 @@ class HideCritic(Critic):
             heading = cand.traj[np.arange(len(cand.v)), cand.turn_steps - 1, 2]
         length_v = max(abs(ctx.v), self.min_speed)
         return hide_value(ctx.pose, length_v, cand.w, self.t, pts, heading)
+
+
+class PassingGapCritic(Critic):
+    """gap(v, w): the least gap between footprints by which a sample passes the higher AGVs
+    near it, capped at `cap`, both driving on as they do now for `horizon_s`: the sample along
+    its rollout and then straight on at its speed, the neighbour straight on at its (v,
+    heading), as a velocity obstacle assumes. The hard region looks one interval ahead only;
+    two AGVs closing at 1.6 m/s met it 1.5 m apart and the lower one had to stop, where a
+    sample that passes beside or behind wins early. Without the straight run past the rollout,
+    slowing down scored better just because the meeting fell beyond the horizon.
+
+    Open floor only, ours and the neighbour's (the map at least `room` from both centres): in
+    tight quarters the priority rules settle who goes first."""
+
+    name = "gap"
+
+    def __init__(self, scale: float, radius: float, cap: float = 1.0, horizon_s: float = 4.0,
+                 room: float = 0.0):
+        super().__init__(scale)
+        self.radius = radius
+        self.cap = cap
+        self.horizon_s = horizon_s
+        self.room = room
+
+    def score(self, ctx, cand):
+        near = [nb for nb in ctx.neighbours if nb.mode not in PASSIVE
+                and ahead_of(nb.precedence, ctx.precedence)
+                and neighbour_distance(ctx, nb) <= ctx.comm_range]
+        if not near:
+            return None
+        room = room_at(ctx, [ctx.pose[:2]] + [nb.pose[:2] for nb in near])
+        if room[0] < self.room:
+            return None
+        near = [nb for nb, r in zip(near, room[1:], strict=True) if r >= self.room]
+        if not near:
+            return None
+        k = cand.traj.shape[1]
+        extra = max(0, int(round(self.horizon_s / cand.dt)) - k)
+        t = cand.dt * np.arange(1, k + extra + 1)
+        end = cand.traj[:, -1, :]
+        run = cand.v[:, None] * cand.dt * np.arange(1, extra + 1)[None, :]
+        px = np.concatenate([cand.traj[:, :, 0], end[:, :1] + run * np.cos(end[:, 2:3])], axis=1)
+        py = np.concatenate([cand.traj[:, :, 1], end[:, 1:2] + run * np.sin(end[:, 2:3])], axis=1)
+        best = np.full(cand.v.shape, self.cap)
+        for nb in near:
+            x, y, th = nb.pose
+            tt = t + nb.age_s
+            gap = np.hypot(px - (x + nb.v * tt * math.cos(th)),
+                           py - (y + nb.v * tt * math.sin(th))).min(axis=1) \
+                - (self.radius + nb.radius)
+            best = np.minimum(best, gap)
+        return np.clip(best, 0.0, self.cap)
 
 
 class ReachRegionCritic(Critic):

@@ -835,3 +835,83 @@ def test_turning_on_the_spot_faces_only_a_way_the_samples_may_drive():
     assert planner.way_free(inside, 0.0)
     assert not planner.way_free(inside, dip)
     assert planner.way_free(inside, -0.3)              # away from the wall
+
+
+def test_no_free_way_along_a_wall_eats_the_rest_margin_kept_for_the_pose_belief():
+    """The margin at rest bounds the pose belief's error (3 cm on a floor plan). Inside the
+    margin a way could dip towards half the whole margin, 1 cm a cycle: with a belief 3 cm
+    off, AGVs slid along a door post, a pillar and a rack corner until they touched. Driving
+    along a wall already inside its speed margin, the free way of every sample (what eq 11
+    brakes within) ends before it comes within the rest margin; straight on stays legal."""
+    from agv_agent.planner.critics import field_lookup, map_cell_error
+    wall = Box((0.0, 0.5), (8.0, 1.0))                  # its face along y = 0
+    fld = dataclasses.replace(field_of([wall]), error=0.05 * math.sqrt(0.5))   # a floor plan
+    params = PlannerParams()
+    crit = make_planner("improved").core.critic("dist")
+    v, w = sample_grid((0.5, 0.7, -0.6, 0.6), 5, 25)
+    for y in (-0.295, -0.30, -0.305):                   # inside the margin at 0.6 m/s
+        pose = np.array([0.0, y, 0.0])
+        traj = rollout(pose, v, w, 0.1, 30)
+        cand = Candidates(v, w, traj, 0.1)
+        ctx = ctx_at(pose, v=0.6, field=fld)
+        crit.prepare(ctx, cand)
+        legal = ~np.logical_or.reduce(list(crit.illegal(ctx, cand).values()))
+        assert legal[np.abs(w) < 1e-9].all()            # straight on along the wall
+        # the gap as the planner knows it (the field less its error bound) on the free way
+        known = field_lookup(fld, traj[:, :, 0], traj[:, :, 1]) - ROBOT.radius \
+            - map_cell_error(fld)
+        run = np.abs(v)[:, None] * 0.1 * np.arange(1, 31)
+        assert params.safety_margin_min < float(known[:, 0].min()) < params.safety_margin
+        assert known[run < crit.dist[:, None] - 1e-9].min() >= params.safety_margin_min - 1e-3
+
+
+def test_stopped_short_of_the_goal_counts_as_arrived_only_within_the_belief_error():
+    """Stopped within the goal tolerance by its belief, an AGV latched `arrived` 15.2 cm from
+    its goal by the world's (tolerance 15 cm) and stood there for good, never counted. A stop
+    counts only within the tolerance less the pose belief's error bound; closer, it does."""
+    planner = make_planner("improved")
+    tol, err = ROBOT.goal_tolerance, PlannerParams().safety_margin_min
+    assert not planner.at_goal(ctx_at((tol - 0.5 * err, 0.0, 0.0), goal=(0.0, 0.0)))
+    assert planner.at_goal(ctx_at((tol - 1.5 * err, 0.0, 0.0), goal=(0.0, 0.0)))
+    assert planner.at_goal(ctx_at((5.0, 0.0, 0.0), goal=(0.0, 0.0)))   # arrival is final
+
+
+# ---------------------------------------------------------------- open floor: gap, hide weight
+def gap_case(nb_prio=5, field=EMPTY, nb_pose=(3.5, 0.0, math.pi)):
+    """Our AGV at the origin facing +x at 0.6 m/s, a neighbour 3.5 m ahead coming head-on."""
+    from agv_agent.planner.multi_agv import PassingGapCritic
+    p = PlannerParams()
+    crit = PassingGapCritic(0.2, ROBOT.radius, p.gap_cap, p.gap_horizon_s, p.open_room)
+    ctx = ctx_at((0.0, 0.0, 0.0), v=0.6, field=field, priority=1, agent_id="a",
+                 neighbours=[neighbour(nb_pose, v=0.6, prio=nb_prio)])
+    v = np.array([0.6, 0.3, 0.6, 0.6])
+    w = np.array([0.0, 0.0, 0.4, -0.4])
+    steps = DwaCore(p, ROBOT, []).turn_steps(v, 0.1)
+    cand = Candidates(v, w, rollout(np.zeros(3), v, w, 0.1, 30, steps), 0.1, turn_steps=steps)
+    return crit.score(ctx, cand)
+
+
+def test_the_gap_critic_scores_passing_a_higher_agv_beside_not_slowing_down():
+    """Head-on to a higher AGV in the open: turning aside leaves a gap, driving on straight
+    leaves none, and slowing down straight leaves none either (judged over the whole meeting,
+    not only where the rollout ends)."""
+    s = gap_case()
+    straight, slow, left, right = s
+    assert straight == pytest.approx(0.0) and slow == pytest.approx(0.0)
+    assert left > 0.3 and right > 0.3
+
+
+def test_the_gap_critic_ignores_lower_agvs_and_tight_quarters():
+    assert gap_case(nb_prio=0) is None                       # it gives way to us
+    walls = field_of([Box((2.0, 0.7), (8.0, 0.6)), Box((2.0, -0.7), (8.0, 0.6))])
+    assert gap_case(field=walls) is None                     # a 0.8 m lane: the rules decide
+    room = field_of([Box((4.0, 3.0), (1.0, 1.0))])           # a box 2.5 m off our way
+    assert gap_case(field=room) is not None
+
+
+def test_hide_weighs_more_on_open_floor_than_in_tight_quarters():
+    hide = make_planner("improved").core.critic("hide")
+    p = PlannerParams()
+    assert hide.weight(ctx_at((0.0, 0.0, 0.0))) == pytest.approx(p.hide_open_weight)
+    lane = field_of([Box((0.0, 0.7), (8.0, 0.6)), Box((0.0, -0.7), (8.0, 0.6))])
+    assert hide.weight(ctx_at((0.0, 0.0, 0.0), field=lane)) == pytest.approx(0.2)

@@ -83,12 +83,14 @@ def test_the_registry_holds_every_planner_and_builds_each_by_name():
 def test_the_paper_critics_and_weights_are_the_defaults():
     improved = make_planner("improved")
     assert [c.name for c in improved.core.critics] == ["heading", "dist", "vel", "hide",
-                                                        "agv_reach"]
-    assert [c.scale for c in improved.core.critics] == [0.5, 0.2, 0.1, 0.2, 0.0]
+                                                        "gap", "agv_reach"]
+    assert [c.scale for c in improved.core.critics] == [0.5, 0.2, 0.1, 0.2, 0.2, 0.0]
+    hide = improved.core.critic("hide")
+    assert (hide.open_scale, hide.room) == (0.35, PlannerParams().open_room)
     baseline = make_planner("baseline")
     assert [(c.name, c.scale) for c in baseline.core.critics] == [
         ("heading", 0.5), ("dist", 0.2), ("vel", 0.1)]
-    assert set(CRITICS) == {"heading", "dist", "vel", "hide", "agv_reach"}
+    assert set(CRITICS) == {"heading", "dist", "vel", "hide", "gap", "agv_reach"}
 
 
 def test_critics_and_weights_are_data_in_the_planner_table(tmp_path):
@@ -130,7 +132,7 @@ def test_a_user_planner_from_its_own_module_drives_the_agent(user_module, tmp_pa
      ["cannot import", "no_such_module_xyz", "improved, baseline, orca"]),
     ('[planner]\nkind = "math:Planner"', "planner.kind", ["no planner class 'Planner'"]),
     ('[planner]\ncritics = ["heading", "speed"]', "planner.critics[1]",
-     ["no critic 'speed'", "heading, dist, vel, hide, agv_reach"]),
+     ["no critic 'speed'", "heading, dist, vel, hide, gap, agv_reach"]),
     ('[planner]\nkind = "baseline"\nweights = { hide = 0.3 }', "planner.weights.hide",
      ["choices: heading, dist, vel"]),
     ('[planner]\nweights = { agv_reach = 0.3 }', "planner.weights.agv_reach",
