@@ -61,6 +61,9 @@ def type_text(tp) -> str:
         return f"table of {type_text(args[1])}"
     if origin is typing.Literal:
         return " \\| ".join(repr(a) for a in args)
+    if type(None) in args:        # `float | None`: the value, or left out
+        rest = [a for a in args if a is not type(None)]
+        return f"{' or '.join(type_text(a) for a in rest)} (optional)"
     return str(tp).replace("typing.", "")
 
 

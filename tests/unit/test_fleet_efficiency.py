@@ -86,10 +86,10 @@ def test_a_lower_agv_waits_for_a_higher_one_held_up_beside_a_one_lane_door():
     """The higher of two AGVs bound through a one-lane door from opposite sides stands beside
     it while a third goes through. Read as arriving at 0.3 m/s, it came 5 s off: the lower
     one drove into the door, they met in it, and the lower one stood 8 s before it backed
-    out (efficiency 3.6)."""
+    out (efficiency 3.6). The rest margin no slack eats costs this floor a little (2.4 -> 2.8)."""
     s, modes = run(crossing("door-1", 4))
     assert s["success"] and s["collisions"] == [], s["collisions"]
-    assert s["efficiency"] <= 2.5, s["efficiency"]
+    assert s["efficiency"] <= 3.0, s["efficiency"]
     assert "yielding" in modes["agv3"]
 
 

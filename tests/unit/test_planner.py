@@ -909,9 +909,9 @@ def test_the_gap_critic_ignores_lower_agvs_and_tight_quarters():
     assert gap_case(field=room) is not None
 
 
-def test_hide_weighs_more_on_open_floor_than_in_tight_quarters():
-    hide = make_planner("improved").core.critic("hide")
-    p = PlannerParams()
-    assert hide.weight(ctx_at((0.0, 0.0, 0.0))) == pytest.approx(p.hide_open_weight)
+def test_hide_may_weigh_more_on_open_floor_than_in_tight_quarters():
+    p = PlannerParams(hide_open_weight=0.35)
+    hide = make_planner("improved", p).core.critic("hide")
+    assert hide.weight(ctx_at((0.0, 0.0, 0.0))) == pytest.approx(0.35)
     lane = field_of([Box((0.0, 0.7), (8.0, 0.6)), Box((0.0, -0.7), (8.0, 0.6))])
     assert hide.weight(ctx_at((0.0, 0.0, 0.0), field=lane)) == pytest.approx(0.2)

@@ -84,9 +84,8 @@ def test_the_paper_critics_and_weights_are_the_defaults():
     improved = make_planner("improved")
     assert [c.name for c in improved.core.critics] == ["heading", "dist", "vel", "hide",
                                                         "gap", "agv_reach"]
-    assert [c.scale for c in improved.core.critics] == [0.5, 0.2, 0.1, 0.2, 0.2, 0.0]
-    hide = improved.core.critic("hide")
-    assert (hide.open_scale, hide.room) == (0.35, PlannerParams().open_room)
+    assert [c.scale for c in improved.core.critics] == [0.5, 0.2, 0.1, 0.2, 0.0, 0.0]
+    assert improved.core.critic("hide").open_scale == 0.2     # the paper's on open floor too
     baseline = make_planner("baseline")
     assert [(c.name, c.scale) for c in baseline.core.critics] == [
         ("heading", 0.5), ("dist", 0.2), ("vel", 0.1)]
