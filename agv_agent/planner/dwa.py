@@ -168,7 +168,7 @@ class DwaPlanner:
         belief's error bound, `safety_margin_min`); then it stays, whatever odometry or
         coasting make of the last centimetres. Stopped 13.9 cm from its goal by its belief
         and 15.2 cm by the world's, an AGV stood arrived for 100 s that the world never
-        counted as arrived (warehouse-16 seed 5, camera maps)."""
+        counted as arrived (warehouse-16 seed 5, camera maps, open-floor critics on)."""
         d = goal_distance(ctx)
         tol = self.robot.goal_tolerance
         if d <= 0.5 * tol or (d <= tol - self.p.safety_margin_min and abs(ctx.v) < 0.05):
