@@ -94,7 +94,7 @@ def map_cell_error(field) -> float:
     return field.resolution * _HALF_DIAG if error is None else float(error)
 
 
-def clearance_limit(here, margin, rest=0.0):
+def clearance_limit(here, margin, rest):
     """(deep, limit): how far below the margin (negative) a way may take the footprint, for a
     clearance beyond the margin `here` now. Inside the margin already (pushed in, or map
     noise) a way may dip 1 cm deeper (a tangential pass along a pillar first gets a little

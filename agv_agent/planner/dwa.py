@@ -330,7 +330,7 @@ class BaselinePlanner(DwaPlanner):
 class ImprovedPlanner(DwaPlanner):
     """The improved DWA of Section 4: eq 16 with hide, the V_d reachable-region constraint and
     the priority rules (yield at crossings, retreat from single-lane head-on conflicts), and,
-    on open floor, the gap it leaves to the higher AGVs (multi_agv.PassingGapCritic)."""
+    when weighted, the gap it leaves to the higher AGVs on open floor (PassingGapCritic)."""
 
     kind = "improved"
     critic_names = tuple(CRITICS)

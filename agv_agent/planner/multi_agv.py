@@ -6,9 +6,10 @@ Zones by the centre distance d_s to a neighbour (r_c: comm range, r_s: sense ran
   d_s <= r_s       -> hide still counts it (soft), AND its reachable region for the next interval
                       (from its communicated V_d, inflated by both radii) is a hard constraint.
 
-On open floor (the map at least `open_room` from the AGV's centre) hide weighs more, and the
-`gap` critic scores how widely each sample passes the higher AGVs; in tight quarters the
-priority rules settle who goes first, and both keep out of their way.
+On open floor (the map at least `open_room` from the AGV's centre) hide may weigh more
+(`hide_open_weight`) and the `gap` critic, when weighted, scores how widely each sample passes
+the higher AGVs; in tight quarters the priority rules settle who goes first, and both keep out
+of their way.
 """
 from __future__ import annotations
 
@@ -136,6 +137,11 @@ def neighbour_distance(ctx: PlanContext, nb: NeighbourState) -> float:
     return math.hypot(nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1])
 
 
+def gives_way_to(ctx: PlanContext, nb: NeighbourState) -> bool:
+    """Does this AGV give way to the neighbour: one under way that goes first?"""
+    return nb.mode not in PASSIVE and ahead_of(nb.precedence, ctx.precedence)
+
+
 def room_at(ctx: PlanContext, points) -> np.ndarray:
     """The map's clearance from points (N, 2) (an AGV's centre: how open the floor is there)."""
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
@@ -212,9 +218,8 @@ class PassingGapCritic(Critic):
         self.room = room
 
     def score(self, ctx, cand):
-        near = [nb for nb in ctx.neighbours if nb.mode not in PASSIVE
-                and ahead_of(nb.precedence, ctx.precedence)
-                and neighbour_distance(ctx, nb) <= ctx.comm_range]
+        near = [nb for nb in ctx.neighbours
+                if gives_way_to(ctx, nb) and neighbour_distance(ctx, nb) <= ctx.comm_range]
         if not near:
             return None
         room = room_at(ctx, [ctx.pose[:2]] + [nb.pose[:2] for nb in near])
@@ -297,7 +302,7 @@ class ReachRegionCritic(Critic):
             if age > self.stale_forget_s or d_s > ctx.sense_range + region.v_reach * age:
                 continue
             need = self.robot.radius + nb.radius + self.margin
-            if nb.mode not in PASSIVE and ahead_of(nb.precedence, ctx.precedence):
+            if gives_way_to(ctx, nb):
                 need += self.yield_margin     # give way: keep farther from those who go first
             elif self.prioritised and age <= self.stale_after_s:
                 # it gives way to us and keeps out of our reachable region (this constraint,
