@@ -3,10 +3,10 @@ and `weights` keys select (as Nav2 DWB loads critics by name, each with its `<na
 
     [planner]
     critics = ["heading", "dist", "vel", "hide", "gap", "agv_reach"]   # the improved planner's
-    weights = { heading = 0.5, dist = 0.2, vel = 0.1, hide = 0.2, gap = 0.0 }   # the defaults
+    weights = { heading = 0.5, dist = 0.2, vel = 0.1, hide = 0.2, gap = 0.2 }   # the defaults
 
 `agv_reach` is a constraint (the V_d reachable regions of close neighbours): it has no score
-and takes no weight. `gap` is not the paper's and is off unless weighted (docs/planner.md).
+and takes no weight. `gap` is not the paper's (docs/planner.md); a weight of 0 turns it off.
 """
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ CRITICS = {
     "hide": CriticSpec(0.2, lambda p, robot, weight, _: HideCritic(
         weight, p.hide_time, p.hide_constant, p.hide_predict_neighbours,
         open_scale=p.hide_open_weight, room=p.open_room)),
-    "gap": CriticSpec(0.0, lambda p, robot, weight, _: PassingGapCritic(
+    "gap": CriticSpec(0.2, lambda p, robot, weight, _: PassingGapCritic(
         weight, robot.radius, p.gap_cap, p.gap_horizon_s, p.open_room)),
     "agv_reach": CriticSpec(None, lambda p, robot, weight, _: ReachRegionCritic(
         robot, p.reach_time, p.agv_margin, p.stale_after_s, p.yield_margin, p.stale_forget_s,

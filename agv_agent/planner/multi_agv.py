@@ -6,10 +6,10 @@ Zones by the centre distance d_s to a neighbour (r_c: comm range, r_s: sense ran
   d_s <= r_s       -> hide still counts it (soft), AND its reachable region for the next interval
                       (from its communicated V_d, inflated by both radii) is a hard constraint.
 
-On open floor (the map at least `open_room` from the AGV's centre) hide may weigh more
-(`hide_open_weight`) and the `gap` critic, when weighted, scores how widely each sample passes
-the higher AGVs; in tight quarters the priority rules settle who goes first, and both keep out
-of their way.
+On open floor (the map at least `open_room` from the AGV's centre) hide weighs more
+(`hide_open_weight`) and the `gap` critic scores how widely each sample passes the higher
+AGVs; in tight quarters the priority rules settle who goes first, and both keep out of their
+way.
 """
 from __future__ import annotations
 
@@ -202,7 +202,10 @@ class PassingGapCritic(Critic):
     heading), as a velocity obstacle assumes. The hard region looks one interval ahead only;
     two AGVs closing at 1.6 m/s met it 1.5 m apart and the lower one had to stop, where a
     sample that passes beside or behind wins early. Without the straight run past the rollout,
-    slowing down scored better just because the meeting fell beyond the horizon.
+    slowing down scored better just because the meeting fell beyond the horizon. Behind a
+    moving neighbour (where it has been) a sample passes as widely as it likes: judged by the
+    distance alone, running alongside a crossing AGV kept the widest gap, and lower AGVs were
+    swept along with a crossing flow, one 6 m off its way (crossings cross-8-3).
 
     Open floor only, ours and the neighbour's (the map at least `room` from both centres): in
     tight quarters the priority rules settle who goes first."""
@@ -239,9 +242,13 @@ class PassingGapCritic(Critic):
         for nb in near:
             x, y, th = nb.pose
             tt = t + nb.age_s
-            gap = np.hypot(px - (x + nb.v * tt * math.cos(th)),
-                           py - (y + nb.v * tt * math.sin(th))).min(axis=1) \
-                - (self.radius + nb.radius)
+            dx = px - (x + nb.v * tt * math.cos(th))
+            dy = py - (y + nb.v * tt * math.sin(th))
+            d = np.hypot(dx, dy) - (self.radius + nb.radius)
+            if nb.v > STANDING_SPEED:
+                # behind a moving AGV is where it has been: passing there costs it nothing
+                d = np.where(dx * math.cos(th) + dy * math.sin(th) < 0.0, self.cap, d)
+            gap = d.min(axis=1)
             best = np.minimum(best, gap)
         return np.clip(best, 0.0, self.cap)
 

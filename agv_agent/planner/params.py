@@ -19,14 +19,14 @@ class PlannerParams:
     weights: dict[str, float] = field(default_factory=dict)   # critic -> weight; a critic not
                                      #   named keeps its default (the paper's heading 0.5
                                      #   alpha, dist 0.2 beta, vel 0.1 gamma, hide 0.2 lambda;
-                                     #   gap 0, ours)
+                                     #   gap 0.2, ours)
     dist_cap: float = 2.0            # D: dist value when no obstacle is on the arc [m]
     dist_mode: str = "arc"           # "arc": free path length on the arc; "clearance": min gap
     hide_constant: float = 10.0      # H: hide value when no AGV is within r_c [m]
     hide_time: float = 2.0           # t of eq 17: look-ahead of the straight-line approximation [s]
     hide_predict_neighbours: bool = True   # move neighbours along their own (v, w) for hide
     open_room: float = 0.9           # open floor: the map at least this far from the centre [m]
-    hide_open_weight: float | None = None  # hide's weight on open floor; None: its `weights`
+    hide_open_weight: float | None = 0.35  # hide's weight on open floor; None: its `weights`
                                      #   entry there too
     gap_cap: float = 1.0             # gap: passing a higher AGV by more than this is as good [m]
     gap_horizon_s: float = 4.0       # ...judged over this much of both driving on as now [s]

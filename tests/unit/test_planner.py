@@ -877,13 +877,13 @@ def test_stopped_short_of_the_goal_counts_as_arrived_only_within_the_belief_erro
 
 
 # ---------------------------------------------------------------- open floor: gap, hide weight
-def gap_case(nb_prio=5, field=EMPTY, nb_pose=(3.5, 0.0, math.pi)):
+def gap_case(nb_prio=5, field=EMPTY, nb_pose=(3.5, 0.0, math.pi), nb_v=0.6):
     """Our AGV at the origin facing +x at 0.6 m/s, a neighbour 3.5 m ahead coming head-on."""
     from agv_agent.planner.multi_agv import PassingGapCritic
     p = PlannerParams()
     crit = PassingGapCritic(0.2, ROBOT.radius, p.gap_cap, p.gap_horizon_s, p.open_room)
     ctx = ctx_at((0.0, 0.0, 0.0), v=0.6, field=field, priority=1, agent_id="a",
-                 neighbours=[neighbour(nb_pose, v=0.6, prio=nb_prio)])
+                 neighbours=[neighbour(nb_pose, v=nb_v, prio=nb_prio)])
     v = np.array([0.6, 0.3, 0.6, 0.6])
     w = np.array([0.0, 0.0, 0.4, -0.4])
     steps = DwaCore(p, ROBOT, []).turn_steps(v, 0.1)
@@ -907,6 +907,17 @@ def test_the_gap_critic_ignores_lower_agvs_and_tight_quarters():
     assert gap_case(field=walls) is None                     # a 0.8 m lane: the rules decide
     room = field_of([Box((4.0, 3.0), (1.0, 1.0))])           # a box 2.5 m off our way
     assert gap_case(field=room) is not None
+
+
+def test_the_gap_critic_counts_passing_behind_a_moving_higher_agv_as_wide():
+    """A higher AGV crossing our way 1.5 m ahead is just over it: driving on, we pass
+    where it has been, which costs it nothing, so the straight sample scores the full gap;
+    judged by distance alone, running alongside it scored better, and lower AGVs were swept
+    along with a crossing flow. The same AGV standing there is in the way."""
+    crossing = (1.5, 0.1, math.pi / 2)
+    straight = gap_case(nb_pose=crossing)[0]
+    assert straight == pytest.approx(PlannerParams().gap_cap)
+    assert gap_case(nb_pose=crossing, nb_v=0.0)[0] < 0.1
 
 
 def test_hide_may_weigh_more_on_open_floor_than_in_tight_quarters():

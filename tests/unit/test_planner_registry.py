@@ -81,11 +81,15 @@ def test_the_registry_holds_every_planner_and_builds_each_by_name():
 
 
 def test_the_paper_critics_and_weights_are_the_defaults():
+    """The paper's weights, and ours for what is not the paper's: gap, and hide on open
+    floor."""
     improved = make_planner("improved")
     assert [c.name for c in improved.core.critics] == ["heading", "dist", "vel", "hide",
                                                         "gap", "agv_reach"]
-    assert [c.scale for c in improved.core.critics] == [0.5, 0.2, 0.1, 0.2, 0.0, 0.0]
-    assert improved.core.critic("hide").open_scale == 0.2     # the paper's on open floor too
+    assert [c.scale for c in improved.core.critics] == [0.5, 0.2, 0.1, 0.2, 0.2, 0.0]
+    assert improved.core.critic("hide").open_scale == 0.35
+    paper = make_planner("improved", PlannerParams(weights={"gap": 0.0}, hide_open_weight=None))
+    assert paper.core.critic("gap").scale == 0.0 and paper.core.critic("hide").open_scale == 0.2
     baseline = make_planner("baseline")
     assert [(c.name, c.scale) for c in baseline.core.critics] == [
         ("heading", 0.5), ("dist", 0.2), ("vel", 0.1)]
