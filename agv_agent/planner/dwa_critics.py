@@ -38,9 +38,10 @@ CRITICS = {
     "vel": CriticSpec(0.1, lambda p, robot, weight, _: VelocityCritic(weight)),
     "hide": CriticSpec(0.2, lambda p, robot, weight, _: HideCritic(
         weight, p.hide_time, p.hide_constant, p.hide_predict_neighbours,
-        open_scale=p.hide_open_weight, room=p.open_room)),
+        open_scale=p.hide_open_weight, room=p.open_room, camera_map=p.open_floor_camera_map)),
     "gap": CriticSpec(0.2, lambda p, robot, weight, _: PassingGapCritic(
-        weight, robot.radius, p.gap_cap, p.gap_horizon_s, p.open_room)),
+        weight, robot.radius, p.gap_cap, p.gap_horizon_s, p.open_room,
+        p.open_floor_camera_map)),
     "agv_reach": CriticSpec(None, lambda p, robot, weight, _: ReachRegionCritic(
         robot, p.reach_time, p.agv_margin, p.stale_after_s, p.yield_margin, p.stale_forget_s,
         p.prioritised_regions, p.brake_share, p.least_bad_tol, p.approach_tol,

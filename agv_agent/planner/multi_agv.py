@@ -6,7 +6,7 @@ Zones by the centre distance d_s to a neighbour (r_c: comm range, r_s: sense ran
   d_s <= r_s       -> hide still counts it (soft), AND its reachable region for the next interval
                       (from its communicated V_d, inflated by both radii) is a hard constraint.
 
-On open floor (the map at least `open_room` from the AGV's centre) hide weighs more
+On open floor (a floor plan at least `open_room` from the AGV's centre) hide weighs more
 (`hide_open_weight`) and the `gap` critic scores how widely each sample passes the higher
 AGVs; in tight quarters the priority rules settle who goes first, and both keep out of their
 way.
@@ -142,23 +142,31 @@ def gives_way_to(ctx: PlanContext, nb: NeighbourState) -> bool:
     return nb.mode not in PASSIVE and ahead_of(nb.precedence, ctx.precedence)
 
 
-def room_at(ctx: PlanContext, points) -> np.ndarray:
-    """The map's clearance from points (N, 2) (an AGV's centre: how open the floor is there)."""
+def room_at(ctx: PlanContext, points, camera_map: bool = False) -> np.ndarray:
+    """The map's clearance from points (N, 2) (an AGV's centre: how open the floor is there).
+
+    On the AGV's own camera map (a field that states no error) there is no open floor unless
+    `camera_map`: much of what looks open there is floor the camera has not seen, and the
+    open-floor critics steer a few metres ahead. On camera maps they made the paper's floors
+    slower: a lower AGV dodging a higher one turned into a row of pillars and crept out of
+    their margin for 9 s (paper-corridor seed 1)."""
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    if not camera_map and getattr(ctx.field, "error", None) is None:
+        return np.zeros(len(pts))
     return field_lookup(ctx.field, pts[:, 0], pts[:, 1])
 
 
 class HideCritic(Critic):
     """hide(v, w), eq 17, evaluated per sample; H when no AGV is within r_c. It weighs
-    `open_scale` on open floor (the map at least `room` from the AGV's centre), its scale
-    elsewhere: keeping away from neighbours lets AGVs pass each other where there is room, and
+    `open_scale` on open floor (the map at least `room` from the AGV's centre, `room_at`), its
+    scale elsewhere: keeping away from neighbours lets AGVs pass each other where there is room, and
     in front of a one-lane aisle or door it pushed them into the corners the rules wait at."""
 
     name = "hide"
 
     def __init__(self, scale: float, t: float, constant: float, predict: bool,
                  min_speed: float = 0.3, open_scale: float | None = None,
-                 room: float = math.inf):
+                 room: float = math.inf, camera_map: bool = False):
         super().__init__(scale)
         self.min_speed = min_speed     # at rest the line still points somewhere [m/s]
         self.t = t
@@ -166,9 +174,11 @@ class HideCritic(Critic):
         self.predict = predict
         self.open_scale = self.scale if open_scale is None else float(open_scale)
         self.room = room
+        self.camera_map = camera_map
 
     def weight(self, ctx):
-        if self.open_scale == self.scale or room_at(ctx, ctx.pose[:2])[0] < self.room:
+        if self.open_scale == self.scale or \
+                room_at(ctx, ctx.pose[:2], self.camera_map)[0] < self.room:
             return self.scale
         return self.open_scale
 
@@ -207,14 +217,16 @@ class PassingGapCritic(Critic):
     distance alone, running alongside a crossing AGV kept the widest gap, and lower AGVs were
     swept along with a crossing flow, one 6 m off its way (crossings cross-8-3).
 
-    Open floor only, ours and the neighbour's (the map at least `room` from both centres): in
-    tight quarters the priority rules settle who goes first."""
+    Open floor only, ours and the neighbour's (the map at least `room` from both centres, on
+    a floor plan unless `camera_map`): in tight quarters the priority rules settle who goes
+    first."""
 
     name = "gap"
 
     def __init__(self, scale: float, radius: float, cap: float = 1.0, horizon_s: float = 4.0,
-                 room: float = 0.0):
+                 room: float = 0.0, camera_map: bool = False):
         super().__init__(scale)
+        self.camera_map = camera_map
         self.radius = radius
         self.cap = cap
         self.horizon_s = horizon_s
@@ -225,7 +237,7 @@ class PassingGapCritic(Critic):
                 if gives_way_to(ctx, nb) and neighbour_distance(ctx, nb) <= ctx.comm_range]
         if not near:
             return None
-        room = room_at(ctx, [ctx.pose[:2]] + [nb.pose[:2] for nb in near])
+        room = room_at(ctx, [ctx.pose[:2]] + [nb.pose[:2] for nb in near], self.camera_map)
         if room[0] < self.room:
             return None
         near = [nb for nb, r in zip(near, room[1:], strict=True) if r >= self.room]

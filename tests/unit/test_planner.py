@@ -877,11 +877,20 @@ def test_stopped_short_of_the_goal_counts_as_arrived_only_within_the_belief_erro
 
 
 # ---------------------------------------------------------------- open floor: gap, hide weight
-def gap_case(nb_prio=5, field=EMPTY, nb_pose=(3.5, 0.0, math.pi), nb_v=0.6):
+def plan_of(obstacles):
+    """A floor plan: a field that states its error, as the prior map's does."""
+    return dataclasses.replace(field_of(obstacles), error=0.005)
+
+
+OPEN = plan_of([])
+
+
+def gap_case(nb_prio=5, field=OPEN, nb_pose=(3.5, 0.0, math.pi), nb_v=0.6, camera_map=False):
     """Our AGV at the origin facing +x at 0.6 m/s, a neighbour 3.5 m ahead coming head-on."""
     from agv_agent.planner.multi_agv import PassingGapCritic
     p = PlannerParams()
-    crit = PassingGapCritic(0.2, ROBOT.radius, p.gap_cap, p.gap_horizon_s, p.open_room)
+    crit = PassingGapCritic(0.2, ROBOT.radius, p.gap_cap, p.gap_horizon_s, p.open_room,
+                            camera_map)
     ctx = ctx_at((0.0, 0.0, 0.0), v=0.6, field=field, priority=1, agent_id="a",
                  neighbours=[neighbour(nb_pose, v=nb_v, prio=nb_prio)])
     v = np.array([0.6, 0.3, 0.6, 0.6])
@@ -903,10 +912,23 @@ def test_the_gap_critic_scores_passing_a_higher_agv_beside_not_slowing_down():
 
 def test_the_gap_critic_ignores_lower_agvs_and_tight_quarters():
     assert gap_case(nb_prio=0) is None                       # it gives way to us
-    walls = field_of([Box((2.0, 0.7), (8.0, 0.6)), Box((2.0, -0.7), (8.0, 0.6))])
+    walls = plan_of([Box((2.0, 0.7), (8.0, 0.6)), Box((2.0, -0.7), (8.0, 0.6))])
     assert gap_case(field=walls) is None                     # a 0.8 m lane: the rules decide
-    room = field_of([Box((4.0, 3.0), (1.0, 1.0))])           # a box 2.5 m off our way
+    room = plan_of([Box((4.0, 3.0), (1.0, 1.0))])            # a box 2.5 m off our way
     assert gap_case(field=room) is not None
+
+
+def test_the_open_floor_critics_judge_open_floor_on_a_floor_plan_only_by_default():
+    """An AGV's own camera map shows unseen floor as open: there gap says nothing and hide
+    keeps the paper's weight, unless `open_floor_camera_map`."""
+    assert gap_case(field=EMPTY) is None
+    assert gap_case(field=EMPTY, camera_map=True) is not None
+    hide = make_planner("improved").core.critic("hide")
+    assert hide.weight(ctx_at((0.0, 0.0, 0.0), field=EMPTY)) == pytest.approx(0.2)
+    assert hide.weight(ctx_at((0.0, 0.0, 0.0), field=OPEN)) == pytest.approx(0.35)
+    on_camera = make_planner("improved", PlannerParams(open_floor_camera_map=True))
+    assert on_camera.core.critic("hide").weight(ctx_at((0.0, 0.0, 0.0), field=EMPTY)) == \
+        pytest.approx(0.35)
 
 
 def test_the_gap_critic_counts_passing_behind_a_moving_higher_agv_as_wide():
@@ -921,8 +943,7 @@ def test_the_gap_critic_counts_passing_behind_a_moving_higher_agv_as_wide():
 
 
 def test_hide_may_weigh_more_on_open_floor_than_in_tight_quarters():
-    p = PlannerParams(hide_open_weight=0.35)
-    hide = make_planner("improved", p).core.critic("hide")
-    assert hide.weight(ctx_at((0.0, 0.0, 0.0))) == pytest.approx(0.35)
-    lane = field_of([Box((0.0, 0.7), (8.0, 0.6)), Box((0.0, -0.7), (8.0, 0.6))])
+    hide = make_planner("improved").core.critic("hide")
+    assert hide.weight(ctx_at((0.0, 0.0, 0.0), field=OPEN)) == pytest.approx(0.35)
+    lane = plan_of([Box((0.0, 0.7), (8.0, 0.6)), Box((0.0, -0.7), (8.0, 0.6))])
     assert hide.weight(ctx_at((0.0, 0.0, 0.0), field=lane)) == pytest.approx(0.2)
