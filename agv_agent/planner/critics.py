@@ -86,6 +86,11 @@ def field_lookup(field, x, y):
     return out
 
 
+def is_floor_plan(field) -> bool:
+    """A floor plan states its error (mapping/prior.py); the AGV's own camera map does not."""
+    return getattr(field, "error", None) is not None
+
+
 def map_cell_error(field) -> float:
     """How much nearer than `field_lookup` says an obstacle surface can be [m]: the field's
     own figure, else half a cell diagonal (a field measured between cell centres, where an
@@ -245,8 +250,7 @@ class ObstacleCritic(Critic):
         """The margin at rest on this map: an exact floor plan is absolute and the pose
         belief is not; the AGV's own map was built from that same belief, so most of its
         error is shared with the map's (a floor plan states its error)."""
-        return self.margin_min_own_map if getattr(field, "error", None) is None \
-            else self.margin_min
+        return self.margin_min if is_floor_plan(field) else self.margin_min_own_map
 
     def way_clear(self, ctx, x, y) -> bool:
         """Could a slow sample drive through the points (x, y), as far as the map goes? The

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agv_agent.planner.critics import Candidates, Critic, field_lookup
+from agv_agent.planner.critics import Candidates, Critic, field_lookup, is_floor_plan
 from agv_agent.planner.priority import PASSIVE, ahead_of
 from agv_agent.planner.types import STANDING_SPEED, NeighbourState, PlanContext
 from agv_agent.robot import RobotParams
@@ -142,25 +142,27 @@ def gives_way_to(ctx: PlanContext, nb: NeighbourState) -> bool:
     return nb.mode not in PASSIVE and ahead_of(nb.precedence, ctx.precedence)
 
 
-def room_at(ctx: PlanContext, points, camera_map: bool = False) -> np.ndarray:
-    """The map's clearance from points (N, 2) (an AGV's centre: how open the floor is there).
-
-    On the AGV's own camera map (a field that states no error) there is no open floor unless
-    `camera_map`: much of what looks open there is floor the camera has not seen, and the
-    open-floor critics steer a few metres ahead. On camera maps they made the paper's floors
-    slower: a lower AGV dodging a higher one turned into a row of pillars and crept out of
-    their margin for 9 s (paper-corridor seed 1)."""
+def room_at(ctx: PlanContext, points) -> np.ndarray:
+    """The map's clearance from points (N, 2) (an AGV's centre: how open the floor is there)."""
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    if not camera_map and getattr(ctx.field, "error", None) is None:
-        return np.zeros(len(pts))
     return field_lookup(ctx.field, pts[:, 0], pts[:, 1])
+
+
+def judges_open_floor(ctx: PlanContext, camera_map: bool) -> bool:
+    """Whether this map can tell open floor: a floor plan can; the AGV's own camera map only
+    with `camera_map`, since much of what looks open there is floor the camera has not seen
+    and the open-floor critics steer a few metres ahead. On camera maps they made the paper's
+    floors slower: a lower AGV dodging a higher one turned into a row of pillars and crept
+    out of their margin for 9 s (paper-corridor seed 1)."""
+    return camera_map or is_floor_plan(ctx.field)
 
 
 class HideCritic(Critic):
     """hide(v, w), eq 17, evaluated per sample; H when no AGV is within r_c. It weighs
-    `open_scale` on open floor (the map at least `room` from the AGV's centre, `room_at`), its
-    scale elsewhere: keeping away from neighbours lets AGVs pass each other where there is room, and
-    in front of a one-lane aisle or door it pushed them into the corners the rules wait at."""
+    `open_scale` on open floor (the map at least `room` from the AGV's centre, on a map that
+    `judges_open_floor`), its scale elsewhere: keeping away from neighbours lets AGVs pass
+    each other where there is room, and in front of a one-lane aisle or door it pushed them
+    into the corners the rules wait at."""
 
     name = "hide"
 
@@ -177,8 +179,8 @@ class HideCritic(Critic):
         self.camera_map = camera_map
 
     def weight(self, ctx):
-        if self.open_scale == self.scale or \
-                room_at(ctx, ctx.pose[:2], self.camera_map)[0] < self.room:
+        if self.open_scale == self.scale or not judges_open_floor(ctx, self.camera_map) \
+                or room_at(ctx, ctx.pose[:2])[0] < self.room:
             return self.scale
         return self.open_scale
 
@@ -233,11 +235,13 @@ class PassingGapCritic(Critic):
         self.room = room
 
     def score(self, ctx, cand):
+        if not judges_open_floor(ctx, self.camera_map):
+            return None
         near = [nb for nb in ctx.neighbours
                 if gives_way_to(ctx, nb) and neighbour_distance(ctx, nb) <= ctx.comm_range]
         if not near:
             return None
-        room = room_at(ctx, [ctx.pose[:2]] + [nb.pose[:2] for nb in near], self.camera_map)
+        room = room_at(ctx, [ctx.pose[:2]] + [nb.pose[:2] for nb in near])
         if room[0] < self.room:
             return None
         near = [nb for nb, r in zip(near, room[1:], strict=True) if r >= self.room]
