@@ -38,7 +38,7 @@ CRITICS = {
     "vel": CriticSpec(0.1, lambda p, robot, weight, _: VelocityCritic(weight)),
     "hide": CriticSpec(0.2, lambda p, robot, weight, _: HideCritic(
         weight, p.hide_time, p.hide_constant, p.hide_predict_neighbours,
-        open_scale=p.hide_open_weight, room=p.open_room, camera_map=p.open_floor_camera_map)),
+        open_scale=p.hide_open_weight, room=p.open_room)),
     "gap": CriticSpec(0.2, lambda p, robot, weight, _: PassingGapCritic(
         weight, robot.radius, p.gap_cap, p.gap_horizon_s, p.open_room,
         p.open_floor_camera_map)),

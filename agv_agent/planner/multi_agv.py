@@ -6,10 +6,10 @@ Zones by the centre distance d_s to a neighbour (r_c: comm range, r_s: sense ran
   d_s <= r_s       -> hide still counts it (soft), AND its reachable region for the next interval
                       (from its communicated V_d, inflated by both radii) is a hard constraint.
 
-On open floor (a floor plan at least `open_room` from the AGV's centre) hide weighs more
-(`hide_open_weight`) and the `gap` critic scores how widely each sample passes the higher
-AGVs; in tight quarters the priority rules settle who goes first, and both keep out of their
-way.
+On open floor (the map at least `open_room` from the AGV's centre) the `gap` critic scores
+how widely each sample passes the higher AGVs, and on a floor plan's open floor hide weighs
+more (`hide_open_weight`); in tight quarters the priority rules settle who goes first, and
+both keep out of their way.
 """
 from __future__ import annotations
 
@@ -149,26 +149,28 @@ def room_at(ctx: PlanContext, points) -> np.ndarray:
 
 
 def judges_open_floor(ctx: PlanContext, camera_map: bool) -> bool:
-    """Whether this map can tell open floor: a floor plan can; the AGV's own camera map only
-    with `camera_map`, since much of what looks open there is floor the camera has not seen
-    and the open-floor critics steer a few metres ahead. On camera maps they made the paper's
-    floors slower: a lower AGV dodging a higher one turned into a row of pillars and crept
-    out of their margin for 9 s (paper-corridor seed 1)."""
+    """Whether the gap critic reads open floor off this map: a floor plan, and the AGV's own
+    camera map with `camera_map`. Much of what looks open on a camera map is floor the camera
+    has not seen, yet the gap critic made camera-map fleets faster there too, and asking for
+    floor the camera had observed undid most of that where racks hide the floor."""
     return camera_map or is_floor_plan(ctx.field)
 
 
 class HideCritic(Critic):
     """hide(v, w), eq 17, evaluated per sample; H when no AGV is within r_c. It weighs
-    `open_scale` on open floor (the map at least `room` from the AGV's centre, on a map that
-    `judges_open_floor`), its scale elsewhere: keeping away from neighbours lets AGVs pass
-    each other where there is room, and in front of a one-lane aisle or door it pushed them
-    into the corners the rules wait at."""
+    `open_scale` on open floor of a floor plan (the map at least `room` from the AGV's
+    centre), its scale elsewhere: keeping away from neighbours lets AGVs pass each other
+    where there is room, and in front of a one-lane aisle or door it pushed them into the
+    corners the rules wait at. On the AGV's own camera map it keeps its scale: the heavier
+    hide there sent a lower AGV dodging into floor the camera had not seen, a row of pillars,
+    and it crept out of their margin for 9 s (paper-corridor seed 1, efficiency 1.44
+    without, 2.31 with)."""
 
     name = "hide"
 
     def __init__(self, scale: float, t: float, constant: float, predict: bool,
                  min_speed: float = 0.3, open_scale: float | None = None,
-                 room: float = math.inf, camera_map: bool = False):
+                 room: float = math.inf):
         super().__init__(scale)
         self.min_speed = min_speed     # at rest the line still points somewhere [m/s]
         self.t = t
@@ -176,10 +178,9 @@ class HideCritic(Critic):
         self.predict = predict
         self.open_scale = self.scale if open_scale is None else float(open_scale)
         self.room = room
-        self.camera_map = camera_map
 
     def weight(self, ctx):
-        if self.open_scale == self.scale or not judges_open_floor(ctx, self.camera_map) \
+        if self.open_scale == self.scale or not is_floor_plan(ctx.field) \
                 or room_at(ctx, ctx.pose[:2])[0] < self.room:
             return self.scale
         return self.open_scale
@@ -220,7 +221,7 @@ class PassingGapCritic(Critic):
     swept along with a crossing flow, one 6 m off its way (crossings cross-8-3).
 
     Open floor only, ours and the neighbour's (the map at least `room` from both centres, on
-    a floor plan unless `camera_map`): in tight quarters the priority rules settle who goes
+    a map that `judges_open_floor`): in tight quarters the priority rules settle who goes
     first."""
 
     name = "gap"

@@ -26,11 +26,11 @@ class PlannerParams:
     hide_time: float = 2.0           # t of eq 17: look-ahead of the straight-line approximation [s]
     hide_predict_neighbours: bool = True   # move neighbours along their own (v, w) for hide
     open_room: float = 0.9           # open floor: the map at least this far from the centre [m]
-    open_floor_camera_map: bool = False  # judge open floor on the AGV's own camera map too;
-                                     #   false: on a floor plan only (a camera map shows
-                                     #   floor it has not seen as open)
-    hide_open_weight: float | None = 0.35  # hide's weight on open floor; None: its `weights`
-                                     #   entry there too
+    open_floor_camera_map: bool = True  # the gap critic judges open floor on the AGV's own
+                                     #   camera map too; false: on a floor plan only
+    hide_open_weight: float | None = 0.35  # hide's weight on a floor plan's open floor (on a
+                                     #   camera map it keeps its `weights` entry); None:
+                                     #   that entry there too
     gap_cap: float = 1.0             # gap: passing a higher AGV by more than this is as good [m]
     gap_horizon_s: float = 4.0       # ...judged over this much of both driving on as now [s]
 

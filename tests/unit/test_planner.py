@@ -885,7 +885,7 @@ def plan_of(obstacles):
 OPEN = plan_of([])
 
 
-def gap_case(nb_prio=5, field=OPEN, nb_pose=(3.5, 0.0, math.pi), nb_v=0.6, camera_map=False):
+def gap_case(nb_prio=5, field=OPEN, nb_pose=(3.5, 0.0, math.pi), nb_v=0.6, camera_map=True):
     """Our AGV at the origin facing +x at 0.6 m/s, a neighbour 3.5 m ahead coming head-on."""
     from agv_agent.planner.multi_agv import PassingGapCritic
     p = PlannerParams()
@@ -918,17 +918,18 @@ def test_the_gap_critic_ignores_lower_agvs_and_tight_quarters():
     assert gap_case(field=room) is not None
 
 
-def test_the_open_floor_critics_judge_open_floor_on_a_floor_plan_only_by_default():
-    """An AGV's own camera map shows unseen floor as open: there gap says nothing and hide
-    keeps the paper's weight, unless `open_floor_camera_map`."""
-    assert gap_case(field=EMPTY) is None
-    assert gap_case(field=EMPTY, camera_map=True) is not None
+def test_on_a_camera_map_the_gap_critic_acts_and_hide_keeps_the_paper_weight():
+    """An AGV's own camera map shows unseen floor as open: the gap critic still judges open
+    floor there (unless `open_floor_camera_map` is off), hide weighs more only on a floor
+    plan's open floor."""
+    assert gap_case(field=EMPTY) is not None
+    assert gap_case(field=EMPTY, camera_map=False) is None
+    assert gap_case(field=OPEN, camera_map=False) is not None
     hide = make_planner("improved").core.critic("hide")
     assert hide.weight(ctx_at((0.0, 0.0, 0.0), field=EMPTY)) == pytest.approx(0.2)
     assert hide.weight(ctx_at((0.0, 0.0, 0.0), field=OPEN)) == pytest.approx(0.35)
-    on_camera = make_planner("improved", PlannerParams(open_floor_camera_map=True))
-    assert on_camera.core.critic("hide").weight(ctx_at((0.0, 0.0, 0.0), field=EMPTY)) == \
-        pytest.approx(0.35)
+    off = make_planner("improved", PlannerParams(open_floor_camera_map=False))
+    assert off.core.critic("gap").camera_map is False
 
 
 def test_the_gap_critic_counts_passing_behind_a_moving_higher_agv_as_wide():
