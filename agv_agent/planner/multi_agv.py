@@ -151,8 +151,9 @@ def room_at(ctx: PlanContext, points) -> np.ndarray:
 def judges_open_floor(ctx: PlanContext, camera_map: bool) -> bool:
     """Whether the gap critic reads open floor off this map: a floor plan, and the AGV's own
     camera map with `camera_map`. Much of what looks open on a camera map is floor the camera
-    has not seen, yet the gap critic made camera-map fleets faster there too, and asking for
-    floor the camera had observed undid most of that where racks hide the floor."""
+    has not seen, yet on most camera-map suites the gap critic made the fleets faster there
+    too, and asking for floor the camera had observed undid most of that where racks hide
+    the floor."""
     return camera_map or is_floor_plan(ctx.field)
 
 
