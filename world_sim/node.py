@@ -73,6 +73,7 @@ class WorldNode:
         self.watchdog_stopped: set = set()       # realtime: AGVs braked by the command watchdog
         self.watchdog_stops = 0
         self.started = False
+        self.restarting: set = set()   # lockstep: killed agents whose restart is under way
         self.versions = versions.local()
         self._version_warned: set = set()         # agents whose version difference was said
 
@@ -195,6 +196,24 @@ class WorldNode:
             for s in subs:
                 s.undeclare()
 
+    def _wait_for_restarts(self) -> None:
+        """Lockstep: hold the clock until each restarted agent is back (or start_timeout_s
+        passes). Simulated time must not depend on how long a process takes to start: on a
+        loaded machine the fleet ran on to its end before a restarted agent had rejoined."""
+        if not self.restarting:
+            return
+        deadline = time.monotonic() + self.opts.start_timeout_s
+        with self.inbox.cond:
+            while not self.stop.is_set() and self.restarting - self.inbox.live:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    print(f"world: {', '.join(sorted(self.restarting - self.inbox.live))} did "
+                          f"not come back within {self.opts.start_timeout_s:.0f} s of its "
+                          f"restart; going on without it", file=sys.stderr, flush=True)
+                    break
+                self.inbox.cond.wait(min(left, 0.2))
+        self.restarting.clear()
+
     def _wait_for_agents(self) -> bool:
         deadline = time.monotonic() + self.opts.start_timeout_s
         with self.inbox.cond:
@@ -212,6 +231,7 @@ class WorldNode:
     def _loop_lockstep(self) -> str:
         answered = set()          # agents that answered the previous tick (published a state)
         while True:
+            self._wait_for_restarts()
             self._apply_liveliness()
             self._apply_faults()
             table = self.sim.links()
@@ -404,6 +424,10 @@ class WorldNode:
                                            hear=table))
 
     def _publish_event(self, e: Event) -> None:
+        d = e.detail or {}
+        if e.kind == "fault_end" and d.get("kind") == "kill_agent" and d.get("restart") \
+                and self.opts.mode == "lockstep":
+            self.restarting.update(a for a in d.get("agents", []) if a in self.sim.bodies)
         self.pub_events.put(protocol.encode("events", tick=self.sim.tick, t=e.t, **e.fields()))
 
 

@@ -84,6 +84,10 @@ def test_killed_agent_is_braked_avoided_and_a_restarted_one_rejoins(tmp_path):
     end3 = next(e for e in events if e["kind"] == "fault_end"
                 and e["detail"].get("agents") == ["agv3"])
     assert lost3["tick"] < end3["tick"] <= joined3["tick"]       # restarted after the fault
+    # lockstep holds the clock while the process starts: it rejoins within a period or two,
+    # however long the start takes (the fleet used to run on, and on a loaded machine it
+    # finished before agv3 was back)
+    assert joined3["tick"] <= end3["tick"] + 2
 
     # the world holds a lost AGV at rest: agv3 braked while its process was away
     brake_ticks = assert_held_at_rest(truth, "agv3", lost3["tick"], joined3["tick"])
