@@ -4,6 +4,10 @@
 event (which carries the scenario's geometry), `truth` (true poses at every physics substep),
 `events`, `state` and `stats`. The launcher feeds it live; `agv-fleet summarize` feeds it from an
 MCAP log. Because both go through this one class, a log's summary equals the run's.
+
+Arrival order holds within one subscription only: the launcher that does not record takes
+events, truth, states and stats on four subscriptions, so the first truth frames can come before
+the `start` event that names the agents. Those are held and fed once `start` is in.
 """
 from __future__ import annotations
 
@@ -30,6 +34,9 @@ RUNTIME_KEYS = ("cycles", "cpu_ms_p50", "cpu_ms_p99", "cycle_ms_p50", "cycle_ms_
                 # map / plan / track stages and whole step (agv_agent.brain.STAGES), means
                 "cpu_ms_mean", "map_cpu_ms_mean", "plan_cpu_ms_mean", "track_cpu_ms_mean",
                 "step_cpu_ms_mean")
+# messages held until the start event (a lockstep world sends start before tick 0, so only the
+# first few frames can overtake it; the cap bounds what a log without a start can cost)
+EARLY_CAP = 4096
 
 
 @dataclass
@@ -66,9 +73,23 @@ class SummaryBuilder:
     obstacles: list = field(default_factory=list)
     bounds: Bounds | None = None
     msg_counts: dict = field(default_factory=dict)
+    started: bool = False
+    early: list = field(default_factory=list)   # (type, msg) that came before the start event
+    early_dropped: int = 0
 
     def feed(self, msg_type: str, msg: dict) -> None:
         self.msg_counts[msg_type] = self.msg_counts.get(msg_type, 0) + 1
+        if not self.started and msg_type in ("truth", "state", "stats"):
+            if msg_type == "truth":
+                self.t = msg["t"]
+            if len(self.early) < EARLY_CAP:
+                self.early.append((msg_type, msg))
+            else:
+                self.early_dropped += 1
+            return
+        self._handle(msg_type, msg)
+
+    def _handle(self, msg_type: str, msg: dict) -> None:
         handler = getattr(self, f"_on_{msg_type}", None)
         if handler is not None:
             handler(msg)
@@ -78,6 +99,10 @@ class SummaryBuilder:
         kind = e["kind"]
         if kind == "start":
             self._start(e.get("detail") or {})
+            self.started = True
+            early, self.early = self.early, []
+            for msg_type, msg in early:
+                self._handle(msg_type, msg)
         elif kind == "collision":
             self.collisions.append({"t": round(e["t"], 3), "a": e.get("a"), "b": e.get("b"),
                                     "xy": e.get("xy")})

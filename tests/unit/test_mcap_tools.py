@@ -105,6 +105,24 @@ def test_summarize_of_a_log_equals_the_live_builder(fleet_log):
     assert got["min_separation_m"] is not None and got["min_separation_m"] < 0.6
 
 
+def test_frames_that_overtake_the_start_event_still_count():
+    """The launcher that does not record takes events and truth on separate subscriptions, so
+    the first frames can arrive before the start event: the summary must be the same."""
+    def build(traffic):
+        b = SummaryBuilder()
+        for key, payload in traffic:
+            t = K.message_type(key)
+            b.feed(t, protocol.decode(t, payload))
+        return b.summary()
+    traffic = fleet_traffic()
+    start, first_truth = traffic[0], traffic[1]
+    assert K.message_type(first_truth[0]) == "truth"
+    # the start pose is the closest either AGV comes to the wall, so a lost frame would show
+    early = [first_truth, next(m for m in traffic if K.message_type(m[0]) == "state"), start]
+    reordered = early + [m for m in traffic[1:] if m not in early]
+    assert build(reordered) == build(traffic)
+
+
 def test_a_killed_world_is_the_end_reason_from_the_log_alone():
     """No run_end comes after a kill_world fault: the log's summary says world_killed, as the
     launcher's summary.json does, not "incomplete"."""
