@@ -318,6 +318,8 @@ class BaselinePlanner(DwaPlanner):
     default_critics = ("heading", "dist", "vel")
 
     def __init__(self, params: PlannerParams, robot: RobotParams, floor=None):
+        # the paper's comparison: vel weighs gamma alone, not more among other AGVs
+        params = dataclasses.replace(params, vel_open_weight=None)
         super().__init__(params, robot, build_critics(
             params, robot, params.critics or self.default_critics))
 

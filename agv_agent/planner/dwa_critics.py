@@ -13,8 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
-from agv_agent.planner.critics import Critic, HeadingCritic, ObstacleCritic, VelocityCritic
-from agv_agent.planner.multi_agv import HideCritic, PassingGapCritic, ReachRegionCritic
+from agv_agent.planner.critics import Critic, HeadingCritic, ObstacleCritic
+from agv_agent.planner.multi_agv import (HideCritic, OpenFloorVelocity, PassingGapCritic,
+                                         ReachRegionCritic)
 
 
 @dataclass(frozen=True)
@@ -35,7 +36,8 @@ CRITICS = {
         weight, robot, p.turn_distance, p.tight_clearance, p.tight_lookahead_s,
         p.turn_distance_min)),
     "dist": CriticSpec(0.2, _dist),
-    "vel": CriticSpec(0.1, lambda p, robot, weight, _: VelocityCritic(weight)),
+    "vel": CriticSpec(0.1, lambda p, robot, weight, _: OpenFloorVelocity(
+        weight, p.vel_open_weight, p.open_room, p.head_on_range, robot.radius, p.pass_margin)),
     "hide": CriticSpec(0.2, lambda p, robot, weight, _: HideCritic(
         weight, p.hide_time, p.hide_constant, p.hide_predict_neighbours,
         open_scale=p.hide_open_weight, room=p.open_room)),

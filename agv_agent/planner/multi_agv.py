@@ -18,8 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agv_agent.planner.critics import Candidates, Critic, field_lookup, is_floor_plan
-from agv_agent.planner.priority import PASSIVE, ahead_of
+from agv_agent.planner.critics import (Candidates, Critic, VelocityCritic, field_lookup,
+                                       is_floor_plan)
+from agv_agent.planner.priority import PASSIVE, ahead_of, lane_half_widths
 from agv_agent.planner.types import STANDING_SPEED, NeighbourState, PlanContext
 from agv_agent.robot import RobotParams
 
@@ -207,6 +208,45 @@ class HideCritic(Critic):
             heading = cand.traj[np.arange(len(cand.v)), cand.turn_steps - 1, 2]
         length_v = max(abs(ctx.v), self.min_speed)
         return hide_value(ctx.pose, length_v, cand.w, self.t, pts, heading)
+
+
+class OpenFloorVelocity(VelocityCritic):
+    """vel(v, w), weighing `open_scale` on a floor plan's open floor (the map at least `room`
+    from the AGV's centre) while other AGVs are in radio range and no one-lane section (half
+    its width below two radii and `pass_margin`) lies on the AGV's path within `lane_ahead`.
+    Among others on open floor, the paper's vel weight let hide and gap trade too much speed
+    for distance: lower AGVs crawled round higher ones they had room to pass at speed. Before
+    a one-lane door or aisle the rules make one AGV wait, and an approach at speed only
+    brought both there sooner and pressed them closer."""
+
+    def __init__(self, scale: float, open_scale: float | None, room: float, lane_ahead: float,
+                 radius: float, pass_margin: float):
+        super().__init__(scale)
+        self.open_scale = self.scale if open_scale is None else float(open_scale)
+        self.room = room
+        self.lane_ahead = lane_ahead
+        self.radius = radius
+        self.pass_margin = pass_margin
+        self.open = False
+
+    def prepare(self, ctx, cand):
+        self.open = self.open_scale != self.scale and self._open_floor(ctx, cand.guide)
+
+    def _open_floor(self, ctx, guide) -> bool:
+        if not is_floor_plan(ctx.field) or room_at(ctx, ctx.pose[:2])[0] < self.room:
+            return False
+        near = [nb for nb in ctx.neighbours if neighbour_distance(ctx, nb) <= ctx.comm_range]
+        if not near or guide is None:
+            return False
+        path = guide.path(ctx.pose, self.lane_ahead)
+        if path is None or len(path) < 2:
+            return False
+        widest = max(nb.radius for nb in near)
+        return bool(lane_half_widths(ctx.field, path).min()
+                    >= self.radius + widest + self.pass_margin)
+
+    def weight(self, ctx):
+        return self.open_scale if self.open else self.scale
 
 
 class PassingGapCritic(Critic):

@@ -31,6 +31,9 @@ class PlannerParams:
     hide_open_weight: float | None = 0.35  # hide's weight on a floor plan's open floor (on a
                                      #   camera map it keeps its `weights` entry); None:
                                      #   that entry there too
+    vel_open_weight: float | None = 0.15  # vel's weight there, while other AGVs are about and
+                                     #   no one-lane section lies on the path within
+                                     #   head_on_range; None: its `weights` entry
     gap_cap: float = 1.0             # gap: passing a higher AGV by more than this is as good [m]
     gap_horizon_s: float = 4.0       # ...judged over this much of both driving on as now [s]
 

@@ -64,6 +64,15 @@ def half_width(field: DistanceField, pts: np.ndarray, normal, reach: float = 1.5
                       np.where(left, d[:, n::-1], 0.0).max(axis=1))
 
 
+def lane_half_widths(field: DistanceField, path: np.ndarray) -> np.ndarray:
+    """half_width at each point (M >= 2, 2) of a path, across the path's own direction there,
+    taken over a few cells (grid paths zigzag)."""
+    i = np.arange(len(path))
+    run = path[np.minimum(i + 3, len(path) - 1)] - path[np.maximum(i - 3, 0)]
+    run = run / np.maximum(np.hypot(run[:, 0], run[:, 1]), 1e-9)[:, None]
+    return half_width(field, path, np.stack([-run[:, 1], run[:, 0]], axis=1))
+
+
 def path_lengths(pts: np.ndarray) -> np.ndarray:
     """Arc length from the first point to each point of a polyline (K, 2)."""
     return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
@@ -236,12 +245,8 @@ class PriorityRules:
         stretch = way[:k + 1]
         if len(stretch) < 2:
             return True
-        # the lane's direction at each point, over a few cells (grid paths zigzag)
-        i = np.arange(len(stretch))
-        run = stretch[np.minimum(i + 3, len(stretch) - 1)] - stretch[np.maximum(i - 3, 0)]
-        run /= np.maximum(np.hypot(run[:, 0], run[:, 1]), 1e-9)[:, None]
-        hw = half_width(ctx.field, stretch, np.stack([-run[:, 1], run[:, 0]], axis=1))
-        return bool(np.any(hw < self.robot.radius + nb.radius + self.p.pass_margin))
+        return bool(lane_half_widths(ctx.field, stretch).min()
+                    < self.robot.radius + nb.radius + self.p.pass_margin)
 
     def way_of(self, ctx, nb) -> np.ndarray:
         """Where nb drives next, on our map: its cost-to-go path towards its goal from where

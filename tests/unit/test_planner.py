@@ -943,6 +943,38 @@ def test_the_gap_critic_counts_passing_behind_a_moving_higher_agv_as_wide():
     assert gap_case(nb_pose=crossing, nb_v=0.0)[0] < 0.1
 
 
+def vel_weight(field, neighbours, goal=(8.0, 0.0), params=None, kind="improved"):
+    """vel's weight this cycle for our AGV at the origin facing +x, its path to `goal`."""
+    from agv_agent.planner.navigation import NavigationFunction
+    vel = make_planner(kind, params or PlannerParams()).core.critic("vel")
+    nav = NavigationFunction(ROBOT.radius, clearance=0.1)
+    nav.update(field, goal, 0.0)
+    ctx = ctx_at((0.0, 0.0, 0.0), goal=goal, field=field, neighbours=neighbours)
+    v, w = np.array([0.5]), np.array([0.0])
+    vel.prepare(ctx, Candidates(v, w, rollout(np.zeros(3), v, w, 0.1, 30), 0.1, guide=nav))
+    return vel.weight(ctx)
+
+
+def test_vel_weighs_more_on_open_floor_among_agvs_but_not_before_a_one_lane_door():
+    """Among other AGVs on a floor plan's open floor, vel weighs more; alone, on a camera
+    map, or with a one-lane door on the path within head_on_range it keeps the paper's
+    weight (the rules make one AGV wait there, and a fast approach only costs)."""
+    other = [neighbour((3.0, 3.0, math.pi), v=0.5)]
+    assert vel_weight(OPEN, other) == pytest.approx(0.15)
+    assert vel_weight(OPEN, []) == pytest.approx(0.1)
+    assert vel_weight(EMPTY, other) == pytest.approx(0.1)
+    # a wall across x = 3.5 with a 0.6 m door: one AGV at a time
+    door = plan_of([Box((3.5, 3.3), (0.2, 6.0)), Box((3.5, -3.3), (0.2, 6.0))])
+    assert vel_weight(door, other) == pytest.approx(0.1)
+    wide = plan_of([Box((3.5, 3.8), (0.2, 6.0)), Box((3.5, -3.8), (0.2, 6.0))])   # 1.6 m
+    assert vel_weight(wide, other) == pytest.approx(0.15)
+    far = plan_of([Box((7.0, 3.3), (0.2, 6.0)), Box((7.0, -3.3), (0.2, 6.0))])
+    assert vel_weight(far, other, goal=(9.0, 0.0)) == pytest.approx(0.15)   # 7 m on
+    off = PlannerParams(vel_open_weight=None)
+    assert vel_weight(OPEN, other, params=off) == pytest.approx(0.1)
+    assert vel_weight(OPEN, other, kind="baseline") == pytest.approx(0.1)   # the paper's DWA
+
+
 def test_hide_may_weigh_more_on_open_floor_than_in_tight_quarters():
     hide = make_planner("improved").core.critic("hide")
     assert hide.weight(ctx_at((0.0, 0.0, 0.0), field=OPEN)) == pytest.approx(0.35)
