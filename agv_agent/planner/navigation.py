@@ -124,6 +124,7 @@ class NavigationFunction:
         self.goal = None
         self.field_id = None
         self.built_at = -math.inf
+        self.built_blind = False          # the first grid saw an empty map (see update)
         self.refresh_offset_s = 0.0       # set per agent (see update)
         self.cost = None
         self.blocked = np.zeros((0, 3))   # discs the path keeps out of (see update)
@@ -144,17 +145,26 @@ class NavigationFunction:
         same_goal = self.goal is not None and math.hypot(goal[0] - self.goal[0],
                                                          goal[1] - self.goal[1]) < 1e-6
         self.pose = None if pose is None else (float(pose[0]), float(pose[1]))
-        if same_goal and blocked_key == self.blocked_key and (
-                id(field) == self.field_id or t - self.built_at < self.refresh_s) \
-                and not self._near_window_edge():
+        # Camera frames are staggered over the fleet, and half the AGVs plan their first
+        # cycle before their first frame: the empty map's straight path aimed the carrot into
+        # a block that frame showed, until the refresh (the AGV crept along its start for
+        # 4 s). The next map replaces that grid at once, on the same refresh phase; an empty
+        # map later on is only floor the camera has not reached yet.
+        first_frame = self.built_blind and id(field) != self.field_id
+        due = not (same_goal and blocked_key == self.blocked_key and (
+            id(field) == self.field_id or t - self.built_at < self.refresh_s)
+            and not self._near_window_edge())
+        if not (due or first_frame):
             return
         self.blocked, self.blocked_key = blocked, blocked_key
-        # The first refresh comes early by this agent's own offset: every AGV of a fleet
-        # builds its first grid at t = 0, and without the offset all of them would rebuild
-        # (~10-30 ms each) in the same control period every refresh_s, for ever.
         first = self.built_at == -math.inf
         self.goal, self.field_id = goal, id(field)
-        self.built_at = t - (self.refresh_offset_s if first else 0.0)
+        self.built_blind = first and not bool(field.occupied.any())
+        if due:
+            # The first refresh comes early by this agent's own offset: every AGV of a fleet
+            # builds its first grid at t = 0, and without the offset all of them would
+            # rebuild (~10-30 ms each) in the same control period every refresh_s, for ever.
+            self.built_at = t - (self.refresh_offset_s if first else 0.0)
         self.build(field, goal)
 
     def build(self, field: DistanceField, goal, whole: bool = False) -> None:

@@ -550,6 +550,30 @@ def test_navigation_refreshes_are_spread_over_the_fleet_by_agent():
     assert all(0.0 <= o < 2.0 for o in offsets)
 
 
+def test_a_path_built_before_the_first_camera_frame_goes_with_that_frame():
+    """Camera frames are staggered over the fleet, so half the AGVs plan their first cycle on
+    an empty map: the path was a straight line to the goal, and its carrot pointed into a block
+    the next frame showed, until the refresh a second or two later (crossroad-single-lane: the
+    AGV crept along its start for 4 s)."""
+    from agv_agent.planner.navigation import NavigationFunction
+
+    blind = DistanceField.from_occupancy(np.zeros((60, 100), bool), (0.0, 0.0), 0.05)
+    occ = np.zeros((60, 100), bool)
+    occ[20:, 40:50] = True                      # a wall from y = 1 m up, at x 2.0-2.5 m
+    seen = DistanceField.from_occupancy(occ, (0.0, 0.0), 0.05)
+    nav = NavigationFunction(0.2, refresh_s=2.0)
+    nav.update(blind, (4.0, 1.5), 0.0)
+    straight = nav.carrot((0.5, 1.5, 0.0))
+    assert straight[1] > 1.2                    # on the empty map: straight on at y = 1.5
+    nav.update(seen, (4.0, 1.5), 0.1)
+    carrot = nav.carrot((0.5, 1.5, 0.0))
+    assert carrot[1] < 1.0                      # under the wall
+    # a map with something on it is kept for refresh_s as before
+    built = nav.built_at
+    nav.update(DistanceField.from_occupancy(occ, (0.0, 0.0), 0.05), (4.0, 1.5), 0.2)
+    assert nav.built_at == built
+
+
 def test_inside_a_stale_neighbours_region_no_sample_drives_at_it():
     """A blackout: the neighbour's last state is 0.9 s old, so its region (a disc growing at
     v_max) holds every sample. Clamped distances tied them all and the least-bad rule let the
