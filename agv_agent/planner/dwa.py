@@ -17,6 +17,7 @@ from agv_agent.planner.window import dynamic_window, sample_grid
 from agv_agent.robot import RobotParams, rollout, wrap_angle
 
 NO_SAMPLE = "no_admissible"   # Plan.rejected key counting cycles that found no sample
+ESCAPE_TIE = 1e-3   # clearance gains this close [m] tie when escaping the margin
 
 
 class DwaCore:
@@ -75,11 +76,16 @@ class DwaCore:
         n_ok = int(np.count_nonzero(ok))
         found = n_ok > 0
         if found:
-            rank = total
+            rank, best_set = total, ok
             escape = self.escape(ctx, cand)
             if escape is not None:
-                rank = escape
-            elif float(np.abs(v[ok]).max()) < 0.02:
+                # of the samples that gain (nearly) the most, the best scored: a disc that
+                # turns on the spot gains nothing whichever way it turns, and the tie went to
+                # the first sample, the sharpest turn, away from the free way (an AGV inside
+                # its margin at a lane's mouth swung to and fro for 11 s)
+                best_set = ok & (escape >= float(escape[ok].max()) - ESCAPE_TIE)
+                rank = np.where(best_set, total, -np.inf)
+            if float(np.abs(v[best_set]).max()) < 0.02:
                 # nothing admissible but turning on the spot (hemmed in, or pushed into the
                 # margin): face a free way, so that the next cycles can drive out; turning
                 # to face the path alone held an AGV against the corner it had cut
@@ -88,8 +94,8 @@ class DwaCore:
                     # of the nearly freest ways, the one the scores like best (towards the
                     # path): the freest alone was often straight back, out of a crowd, and
                     # the AGV spun round and back again when the crowd let it go
-                    best = float(pref[ok].max())
-                    rank = np.where(pref >= best - 0.2 * abs(best), total, -np.inf)
+                    best = float(pref[best_set].max())
+                    rank = np.where(pref >= best - 0.2 * abs(best), rank, -np.inf)
             i = int(np.argmax(np.where(ok, rank, -np.inf)))
             cmd_v, cmd_w, path = float(v[i]), float(w[i]), traj[i]
         else:
