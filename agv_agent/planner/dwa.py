@@ -96,6 +96,13 @@ class DwaCore:
                     # the AGV spun round and back again when the crowd let it go
                     best = float(pref[best_set].max())
                     rank = np.where(pref >= best - 0.2 * abs(best), rank, -np.inf)
+                    if escape is not None and float(np.ptp(pref[best_set])) < 1e-9:
+                        # no free way within this cycle's turns: keep turning the way it
+                        # turns, as fast as it may, until one comes within reach. Ranked by
+                        # the scores, the turn slowed to nothing facing a lane's wall, and an
+                        # AGV stood there to the end (crossroad-single-lane with dropouts)
+                        way = 1.0 if ctx.w > 0.0 else -1.0
+                        rank = np.where(best_set, way * w, -np.inf)
             i = int(np.argmax(np.where(ok, rank, -np.inf)))
             cmd_v, cmd_w, path = float(v[i]), float(w[i]), traj[i]
         else:

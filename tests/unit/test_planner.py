@@ -877,6 +877,24 @@ def test_pushed_into_the_margin_an_agv_turns_towards_the_free_way_not_the_first_
         assert abs(plan.v) < 0.01 and plan.w > 0.0
 
 
+def test_facing_a_lanes_wall_inside_the_margin_an_agv_keeps_turning_the_way_it_turns():
+    """7 cm inside its margin in a lane as wide as it is, no turn of this cycle faces a free
+    way. Ranked by the scores the turn reversed or slowed to nothing, and an AGV stood facing
+    the lane's wall to the end of its run (crossroad-single-lane with dropouts); it keeps
+    turning the way it turns, as fast as it may, until a free way comes within reach."""
+    walls = [Box((0.0, 1.0), (10.0, 1.0)), Box((0.0, -1.0), (10.0, 1.0))]   # faces y = +-0.5
+    fld = field_of(walls)
+    robot = dataclasses.replace(ROBOT, radius=0.4)
+    for w_now in (0.07, -0.07):
+        planner = make_planner("improved", robot=robot)
+        ctx = ctx_at((0.0, 0.07, 2.0), w=w_now, field=fld, goal=(4.0, 0.0))
+        plan, found = planner.core.evaluate(ctx, aim=np.array([3.0, 0.0]))
+        assert found and planner.core.critic("dist").deep.any()
+        window = dynamic_window(0.0, w_now, robot, 0.1)
+        assert abs(plan.v) < 0.01
+        assert plan.w == pytest.approx(window[3] if w_now > 0 else window[2], abs=0.02)
+
+
 def test_no_free_way_along_a_wall_eats_the_rest_margin_kept_for_the_pose_belief():
     """The margin at rest bounds the pose belief's error (3 cm on a floor plan). Inside the
     margin a way could dip towards half the whole margin, 1 cm a cycle: with a belief 3 cm
