@@ -17,7 +17,6 @@ from agv_agent.planner.window import dynamic_window, sample_grid
 from agv_agent.robot import RobotParams, rollout, wrap_angle
 
 NO_SAMPLE = "no_admissible"   # Plan.rejected key counting cycles that found no sample
-ESCAPE_TIE = 1e-3   # clearance gains this close [m] tie when escaping the margin
 
 
 class DwaCore:
@@ -76,16 +75,11 @@ class DwaCore:
         n_ok = int(np.count_nonzero(ok))
         found = n_ok > 0
         if found:
-            rank, best_set = total, ok
+            rank = total
             escape = self.escape(ctx, cand)
             if escape is not None:
-                # of the samples that gain (nearly) the most, the best scored: a disc that
-                # turns on the spot gains nothing whichever way it turns, and the tie went to
-                # the first sample, the sharpest turn, away from the free way (an AGV inside
-                # its margin at a lane's mouth swung to and fro for 11 s)
-                best_set = ok & (escape >= float(escape[ok].max()) - ESCAPE_TIE)
-                rank = np.where(best_set, total, -np.inf)
-            if float(np.abs(v[best_set]).max()) < 0.02:
+                rank = escape
+            elif float(np.abs(v[ok]).max()) < 0.02:
                 # nothing admissible but turning on the spot (hemmed in, or pushed into the
                 # margin): face a free way, so that the next cycles can drive out; turning
                 # to face the path alone held an AGV against the corner it had cut
@@ -94,15 +88,8 @@ class DwaCore:
                     # of the nearly freest ways, the one the scores like best (towards the
                     # path): the freest alone was often straight back, out of a crowd, and
                     # the AGV spun round and back again when the crowd let it go
-                    best = float(pref[best_set].max())
-                    rank = np.where(pref >= best - 0.2 * abs(best), rank, -np.inf)
-                    if escape is not None and float(np.ptp(pref[best_set])) < 1e-9:
-                        # no free way within this cycle's turns: keep turning the way it
-                        # turns, as fast as it may, until one comes within reach. Ranked by
-                        # the scores, the turn slowed to nothing facing a lane's wall, and an
-                        # AGV stood there to the end (crossroad-single-lane with dropouts)
-                        way = 1.0 if ctx.w > 0.0 else -1.0
-                        rank = np.where(best_set, way * w, -np.inf)
+                    best = float(pref[ok].max())
+                    rank = np.where(pref >= best - 0.2 * abs(best), total, -np.inf)
             i = int(np.argmax(np.where(ok, rank, -np.inf)))
             cmd_v, cmd_w, path = float(v[i]), float(w[i]), traj[i]
         else:

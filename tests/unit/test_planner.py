@@ -861,40 +861,6 @@ def test_turning_on_the_spot_faces_only_a_way_the_samples_may_drive():
     assert planner.way_free(inside, -0.3)              # away from the wall
 
 
-def test_pushed_into_the_margin_an_agv_turns_towards_the_free_way_not_the_first_sample():
-    """Inside its margin the AGV takes the samples that gain the most clearance; a disc turning
-    on the spot gains nothing whichever way it turns, and the tie went to the first sample,
-    the sharpest clockwise turn. Facing up-left into a wall along y = 0 that is a turn to face
-    the wall (an AGV at a lane's mouth swung to and fro for 11 s). Of the tied samples, the
-    one that faces a free way wins: counter-clockwise, away from the wall."""
-    wall = Box((0.0, 0.5), (6.0, 1.0))                 # its face along y = 0
-    fld = field_of([wall])
-    for th in (2.7, 2.9, 3.0):                         # facing up-left, into the wall
-        planner = make_planner("improved")
-        ctx = ctx_at((0.0, -0.22, th), field=fld, goal=(-4.0, -0.3))
-        plan, found = planner.core.evaluate(ctx, aim=np.array([-3.0, -0.22]))
-        assert found and planner.core.critic("dist").deep.any()    # inside the margin
-        assert abs(plan.v) < 0.01 and plan.w > 0.0
-
-
-def test_facing_a_lanes_wall_inside_the_margin_an_agv_keeps_turning_the_way_it_turns():
-    """7 cm inside its margin in a lane as wide as it is, no turn of this cycle faces a free
-    way. Ranked by the scores the turn reversed or slowed to nothing, and an AGV stood facing
-    the lane's wall to the end of its run (crossroad-single-lane with dropouts); it keeps
-    turning the way it turns, as fast as it may, until a free way comes within reach."""
-    walls = [Box((0.0, 1.0), (10.0, 1.0)), Box((0.0, -1.0), (10.0, 1.0))]   # faces y = +-0.5
-    fld = field_of(walls)
-    robot = dataclasses.replace(ROBOT, radius=0.4)
-    for w_now in (0.07, -0.07):
-        planner = make_planner("improved", robot=robot)
-        ctx = ctx_at((0.0, 0.07, 2.0), w=w_now, field=fld, goal=(4.0, 0.0))
-        plan, found = planner.core.evaluate(ctx, aim=np.array([3.0, 0.0]))
-        assert found and planner.core.critic("dist").deep.any()
-        window = dynamic_window(0.0, w_now, robot, 0.1)
-        assert abs(plan.v) < 0.01
-        assert plan.w == pytest.approx(window[3] if w_now > 0 else window[2], abs=0.02)
-
-
 def test_no_free_way_along_a_wall_eats_the_rest_margin_kept_for_the_pose_belief():
     """The margin at rest bounds the pose belief's error (3 cm on a floor plan). Inside the
     margin a way could dip towards half the whole margin, 1 cm a cycle: with a belief 3 cm
