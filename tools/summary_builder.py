@@ -35,7 +35,8 @@ RUNTIME_KEYS = ("cycles", "cpu_ms_p50", "cpu_ms_p99", "cycle_ms_p50", "cycle_ms_
                 "cpu_ms_mean", "map_cpu_ms_mean", "plan_cpu_ms_mean", "track_cpu_ms_mean",
                 "step_cpu_ms_mean")
 # messages held until the start event (a lockstep world sends start before tick 0, so only the
-# first few frames can overtake it; the cap bounds what a log without a start can cost)
+# first few frames can overtake it; the cap bounds what a log without a start can cost, and
+# such a log names no agents for the frames past it to count for)
 EARLY_CAP = 4096
 
 
@@ -75,7 +76,6 @@ class SummaryBuilder:
     msg_counts: dict = field(default_factory=dict)
     started: bool = False
     early: list = field(default_factory=list)   # (type, msg) that came before the start event
-    early_dropped: int = 0
 
     def feed(self, msg_type: str, msg: dict) -> None:
         self.msg_counts[msg_type] = self.msg_counts.get(msg_type, 0) + 1
@@ -84,8 +84,6 @@ class SummaryBuilder:
                 self.t = msg["t"]
             if len(self.early) < EARLY_CAP:
                 self.early.append((msg_type, msg))
-            else:
-                self.early_dropped += 1
             return
         self._handle(msg_type, msg)
 
