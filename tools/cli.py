@@ -75,6 +75,27 @@ def _materialise(arg: str, agents: int | None, seed: int | None, out: Path,
     return str(path)
 
 
+def keep_scenario(arg: str, out: Path) -> Path:
+    """The run's folder keeps the scenario it ran as scenario.toml (a built-in's or a file's
+    copy; a generated or `--set` one is already there), so that folder alone is enough to
+    trace or rerun the run, whatever becomes of the file, and a file left by an earlier run
+    into the same folder does not stand for this one."""
+    import tomli_w
+
+    from world_sim.scenario import scenario_data
+
+    kept = out / "scenario.toml"
+    if kept.exists() and Path(arg).exists() and kept.samefile(arg):
+        return kept
+    data, source = scenario_data(arg)
+    text = source.read_text()
+    if "name" not in data:      # the copy's own stem ("scenario") would rename the run
+        text = tomli_w.dumps({"name": source.stem}) + text
+    out.mkdir(parents=True, exist_ok=True)
+    kept.write_text(text)
+    return kept
+
+
 def add_set_argument(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", action="append", default=[], metavar="TABLE.KEY=VALUE",
                    help="change a fleet-wide scenario parameter, repeatable: e.g. "
@@ -138,6 +159,7 @@ def cmd_run(args) -> int:
 
     scenario = _materialise(args.scenario, args.agents, args.seed, Path(args.out), args.set)
     sc = _scenario_or_exit(scenario, **_overrides(args))
+    keep_scenario(scenario, Path(args.out))
     from agv_agent.node import cpus_allowed     # the CPUs this box lets the fleet use
 
     hint = load_hint(sc, cpus_allowed()) if args.realtime and not args.quiet else None
@@ -233,8 +255,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run a scenario: world + one process per AGV, then summarise",
                        description="Start the world and one agent process per AGV on loopback, "
-                                   "show progress, and write DIR/summary.json, DIR/fleet.mcap "
-                                   "and DIR/trajectories.png. Exit 0 when the run completed "
+                                   "show progress, and write DIR/summary.json, DIR/fleet.mcap, "
+                                   "DIR/trajectories.png and DIR/scenario.toml (the scenario "
+                                   "as it ran). Exit 0 when the run completed "
                                    "(whatever its outcome), 2 on bad input, 1 on failure.")
     p.add_argument("scenario", help="built-in name (see `agv-fleet scenarios`), `warehouse`, "
                                     "or a TOML path")

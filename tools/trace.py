@@ -15,7 +15,7 @@ lockstep run is deterministic, so the trace must reproduce the recorded commands
 last line says whether it did, which is the check that what you read is what the AGV did. A
 realtime run's message timing is not in the log, so its trace may drift from the record.
 
-The scenario is RUN_DIR/scenario.toml (generated and `--set` runs write it), else --scenario,
+The scenario is RUN_DIR/scenario.toml (`agv-fleet run` keeps it there), else --scenario,
 else the built-in the log names; the seed and the planner/tracker/map kinds come from the log.
 Needs the run's fleet.mcap with its sense messages (the default recording has them).
 """

@@ -223,3 +223,21 @@ def test_cli_run_set_writes_the_changed_scenario_and_refuses_a_bad_value(tmp_pat
     assert exc.value.code == 2 and "Traceback" not in err
     assert "paper-random with --set planner.replan_every=0: planner:" in err
     assert not (tmp_path / "bad").exists()
+
+
+def test_a_run_folder_keeps_the_scenario_it_ran_and_not_an_earlier_runs(tmp_path):
+    from agv_tools.cli import _materialise, keep_scenario
+
+    out = tmp_path / "run"
+    floor = tmp_path / "floor.toml"
+    floor.write_text(BASE.replace('name = "t"\n', ""))     # named by its file's stem
+    kept = keep_scenario(str(floor), out)
+    sc = load_scenario(str(kept))
+    assert kept == out / "scenario.toml"
+    assert sc.name == "floor" and sc.agents[0].goal == (9.0, 9.0)
+    # a built-in run into the same folder replaces the file's copy
+    assert load_scenario(str(keep_scenario("pillar", out))).name == "pillar"
+    # a `--set` scenario is written there already, and stays as written
+    path = _materialise("pillar", None, None, out, ["planner.replan_every=2"])
+    assert keep_scenario(path, out) == kept
+    assert load_scenario(str(kept)).agents[0].sections["planner"].replan_every == 2
