@@ -5,8 +5,10 @@
   agv-fleet trace RUN_DIR --agent agv6 --json             one JSON object per line
 
 Each printed cycle: the pose, the mode and command, how many samples were admissible and what
-cut the others, the priority rules' state (whom it yields to, retreats from or makes way for),
-and every neighbour the planner was handed, with the age of its information.
+cut the others, where the heading term aimed and how old the path under that aim is (it is
+rebuilt at most every nav_refresh_s: a map may already show a wall the aim runs through), the
+priority rules' state (whom it yields to, retreats from or makes way for), and every neighbour
+the planner was handed, with the age of its information.
 
 The brain is the agent's own (`AgentBrain`, from the config the world would give it); its
 inputs are the log's sense messages for that AGV and everyone's state messages, passed through
@@ -152,6 +154,7 @@ def trace(cfg: dict, senses: list[dict], states: dict[str, list[dict]], t_from: 
                 "cut": {k: n for k, n in plan.rejected.items() if n},
                 "rules": rules_state(brain, t),
                 "aim": _aim(brain, out.state["mode"]),
+                "path_age_s": _path_age(brain, t),
                 "neighbours": [{"id": nb.id, "priority": nb.priority, "mode": nb.mode,
                                 "age_s": round(nb.age_s, 1), "ignored": nb.age_s > forget_s,
                                 "distance_m": round(math.hypot(nb.pose[0] - pose[0],
@@ -168,6 +171,13 @@ def _aim(brain: AgentBrain, mode: str):
     if mode in ("arrived", "stopped"):
         return None
     return None if aim is None else [round(float(aim[0]), 2), round(float(aim[1]), 2)]
+
+
+def _path_age(brain: AgentBrain, t: float):
+    """How old the cost-to-go the carrot lies on is [s]: the map may show more than it did
+    (a wall the carrot still aims through until the next refresh); None without one."""
+    built = getattr(getattr(brain.planner, "nav", None), "built_t", None)
+    return None if built is None else round(t - built, 2)
 
 
 def compare(produced: dict, recorded: dict) -> dict:
@@ -189,6 +199,8 @@ def _line(r: dict) -> str:
             f"v {r['v']:5.2f} w {r['w']:5.2f}  admissible {adm:<8} cut: {cut}")
     if r.get("aim"):
         head += f"  aim ({r['aim'][0]:.2f}, {r['aim'][1]:.2f})"
+        if r.get("path_age_s") is not None:
+            head += f" on a path {r['path_age_s']:.1f} s old"
     lines = [head]
     if r["rules"]:
         lines.append("           rules: " + json.dumps(r["rules"]))

@@ -125,6 +125,7 @@ class NavigationFunction:
         self.field_id = None
         self.built_at = -math.inf
         self.built_blind = False          # the first grid saw an empty map (see update)
+        self.built_t = None               # sim time the grid in use was built (for trace)
         self.refresh_offset_s = 0.0       # set per agent (see update)
         self.cost = None
         self.blocked = np.zeros((0, 3))   # discs the path keeps out of (see update)
@@ -165,6 +166,7 @@ class NavigationFunction:
             # builds its first grid at t = 0, and without the offset all of them would
             # rebuild (~10-30 ms each) in the same control period every refresh_s, for ever.
             self.built_at = t - (self.refresh_offset_s if first else 0.0)
+        self.built_t = t
         self.build(field, goal)
 
     def build(self, field: DistanceField, goal, whole: bool = False) -> None:

@@ -568,10 +568,11 @@ def test_a_path_built_before_the_first_camera_frame_goes_with_that_frame():
     nav.update(seen, (4.0, 1.5), 0.1)
     carrot = nav.carrot((0.5, 1.5, 0.0))
     assert carrot[1] < 1.0                      # under the wall
+    assert nav.built_t == 0.1                   # what `agv-fleet trace` reads the path's age from
     # a map with something on it is kept for refresh_s as before
     built = nav.built_at
     nav.update(DistanceField.from_occupancy(occ, (0.0, 0.0), 0.05), (4.0, 1.5), 0.2)
-    assert nav.built_at == built
+    assert nav.built_at == built and nav.built_t == 0.1
 
 
 def test_inside_a_stale_neighbours_region_no_sample_drives_at_it():
