@@ -8,7 +8,7 @@ within `lookahead` that is in line of sight. In free space it lies on the straig
 goal, so the heading term is the classic one there.
 
 On a floor larger than `window` the fine grid covers only a window of that size around the AGV
-(issue 8: an agent's cost must not grow with the fleet's floor). Its border cells are seeded
+(an agent's cost must not grow with the fleet's floor). Its border cells are seeded
 with a coarse cost-to-go of the whole floor (`coarse_resolution` blocks, each standing for
 its most open cell, joined where the sight line between those cells keeps the clearance: see
 coarse_grid), and the fine Dijkstra runs from a virtual source joined to them. The window
