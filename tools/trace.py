@@ -7,8 +7,11 @@
 Each printed cycle: the pose, the mode and command, how many samples were admissible and what
 cut the others, where the heading term aimed and how old the path under that aim is (it is
 rebuilt at most every nav_refresh_s: a map may already show a wall the aim runs through), the
-priority rules' state (whom it yields to, retreats from or makes way for), and every neighbour
-the planner was handed, with the age of its information.
+priority rules' state (whom it yields to, retreats from or makes way for), every neighbour
+the planner was handed, with the age of its information, and which critics pulled the chosen
+sample away from the one the heading term liked best ("pull: gap +0.63  heading -0.20": each
+critic's weighted score of the chosen sample minus that of the heading's pick, in units of
+its mean over the admissible samples; the heading's own loss is what the others paid for).
 
 The brain is the agent's own (`AgentBrain`, from the config the world would give it); its
 inputs are the log's sense messages for that AGV and everyone's state messages, passed through
@@ -29,6 +32,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+import numpy as np
 from agv_tools.mcap_log import McapLog
 
 from agv_agent.brain import AgentBrain
@@ -141,9 +145,10 @@ def trace(cfg: dict, senses: list[dict], states: dict[str, list[dict]], t_from: 
                 i += 1
             fed[tx] = i
         neighbours = link.deliver(tick, t, sense["hear"], brain.dt)
-        out = brain.step(sense, neighbours)
+        printed = t + 1e-9 >= next_print
+        out = brain.step(sense, neighbours, want_scores=printed)
         produced[tick] = (out.v, out.w)
-        if t + 1e-9 >= next_print:
+        if printed:
             next_print = t + every
             plan, pose = out.plan, out.state["pose"]
             yield {
@@ -155,6 +160,7 @@ def trace(cfg: dict, senses: list[dict], states: dict[str, list[dict]], t_from: 
                 "rules": rules_state(brain, t),
                 "aim": _aim(brain, out.state["mode"]),
                 "path_age_s": _path_age(brain, t),
+                "pull": pull(plan),
                 "neighbours": [{"id": nb.id, "priority": nb.priority, "mode": nb.mode,
                                 "age_s": round(nb.age_s, 1), "ignored": nb.age_s > forget_s,
                                 "distance_m": round(math.hypot(nb.pose[0] - pose[0],
@@ -162,6 +168,27 @@ def trace(cfg: dict, senses: list[dict], states: dict[str, list[dict]], t_from: 
                                for nb in neighbours],
             }
     yield {"check": produced}
+
+
+def pull(plan, against: str = "heading", floor: float = 0.005) -> dict | None:
+    """Which critics moved the chosen sample off the one `against` scores best among the
+    admissible: per critic, its term for the chosen sample minus its term for that one, times
+    the number of admissible samples (so 1.0 is a critic's whole weight at its mean score).
+    Terms below `floor` are left out. None when the plan has no choice record (not planned
+    this cycle, nothing admissible, or no such critic)."""
+    choice = getattr(plan, "choice", None)
+    if choice is None or against not in choice.terms:
+        return None
+    ok = choice.admissible
+    ref = int(np.argmax(np.where(ok, choice.terms[against], -np.inf)))
+    n = int(np.count_nonzero(ok))
+    i = choice.index
+    terms = {name: round(float(n * (t[i] - t[ref])), 3) for name, t in choice.terms.items()}
+    terms = dict(sorted(((k, d) for k, d in terms.items() if abs(d) >= floor),
+                        key=lambda kv: -kv[1]))
+    v, w = (float(x) for x in plan.samples[ref]) if plan.samples is not None else (None, None)
+    return {"by": choice.by, "same": ref == i, "against": against,
+            "against_vw": None if v is None else [round(v, 3), round(w, 3)], "terms": terms}
 
 
 def _aim(brain: AgentBrain, mode: str):
@@ -202,6 +229,16 @@ def _line(r: dict) -> str:
         if r.get("path_age_s") is not None:
             head += f" on a path {r['path_age_s']:.1f} s old"
     lines = [head]
+    p = r.get("pull")
+    if p is not None:
+        if p["same"]:
+            lines.append(f"           pull: none, the {p['against']} term's best sample")
+        else:
+            v, w = p["against_vw"]
+            terms = "  ".join(f"{k} {d:+.2f}" for k, d in p["terms"].items()) or "ties"
+            rule = "" if p["by"] == "scores" else f", picked by the {p['by']} rule"
+            lines.append(f"           pull: {terms}  (vs the {p['against']} term's best, "
+                         f"v {v:.2f} w {w:+.2f}{rule})")
     if r["rules"]:
         lines.append("           rules: " + json.dumps(r["rules"]))
     if r["neighbours"]:

@@ -60,6 +60,7 @@ class DwaCore:
         ok = ~illegal
         total = np.zeros(v.shape)
         raw = {} if ctx.want_scores else None
+        terms = {} if ctx.want_scores else None
         for c in self.critics:
             weight = c.weight(ctx)
             if weight == 0.0 and raw is None:
@@ -72,13 +73,16 @@ class DwaCore:
             norm = float(s[ok].sum()) if ok.any() else 0.0
             if norm > 0.0:
                 total += (weight / norm) * s       # eq 13 sigma, then the weight
+                if terms is not None:
+                    terms[c.name] = (weight / norm) * s
         n_ok = int(np.count_nonzero(ok))
         found = n_ok > 0
+        choice = None
         if found:
-            rank = total
+            rank, by = total, "scores"
             escape = self.escape(ctx, cand)
             if escape is not None:
-                rank = escape
+                rank, by = escape, "escape"
             elif float(np.abs(v[ok]).max()) < 0.02:
                 # nothing admissible but turning on the spot (hemmed in, or pushed into the
                 # margin): face a free way, so that the next cycles can drive out; turning
@@ -90,15 +94,19 @@ class DwaCore:
                     # the AGV spun round and back again when the crowd let it go
                     best = float(pref[ok].max())
                     rank = np.where(pref >= best - 0.2 * abs(best), total, -np.inf)
+                    by = "free way"
             i = int(np.argmax(np.where(ok, rank, -np.inf)))
             cmd_v, cmd_w, path = float(v[i]), float(w[i]), traj[i]
+            if terms is not None:
+                choice = plan_types.Choice(terms, ok, i, by)
         else:
             cmd_v, cmd_w = self.brake(ctx, vd, ctx.goal if aim is None else aim, v, w, cand)
             path = rollout(np.asarray(ctx.pose, dtype=float), np.array([cmd_v]),
                            np.array([cmd_w]), ctx.dt, self.p.horizon_steps)[0]
         plan = plan_types.Plan(v=cmd_v, w=cmd_w, trajectory=path, vd=vd, n_samples=int(v.size),
                       n_admissible=n_ok, rejected=rejected, scores=raw,
-                      samples=np.stack([v, w], axis=1) if raw is not None else None)
+                      samples=np.stack([v, w], axis=1) if raw is not None else None,
+                      choice=choice)
         return plan, found
 
     def critic(self, name: str) -> Critic | None:

@@ -60,6 +60,19 @@ class PlanContext:
         return self.rank if self.rank is not None else (self.priority, self.agent_id)
 
 
+@dataclass(frozen=True)
+class Choice:
+    """How the DWA picked its sample, kept when the context asks for scores: what explains
+    a choice (`agv-fleet trace`), never what makes it."""
+
+    terms: dict[str, np.ndarray]              # critic -> weight x sigma-normalised score (S,),
+                                              #   the terms the core summed
+    admissible: np.ndarray                    # (S,) bool
+    index: int                                # the sample driven
+    by: str = "scores"                        # "scores", or the rule that overrode them:
+                                              #   "escape" or "free way"
+
+
 @dataclass
 class Plan:
     v: float
@@ -72,4 +85,5 @@ class Plan:
     rejected: dict[str, int] = field(default_factory=dict)   # constraint name -> samples cut
     scores: dict[str, np.ndarray] | None = None              # critic name -> raw per sample
     samples: np.ndarray | None = None                        # (S, 2) (v, w), with scores
+    choice: Choice | None = None                             # how it was picked, with scores
     rank: tuple[int, str] | None = None       # the (priority, id) it acts with, when inherited

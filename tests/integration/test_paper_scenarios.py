@@ -51,6 +51,10 @@ def test_trace_reproduces_the_run_and_names_whom_the_agv_gives_way_to(corridor):
     assert check["exact"] == check["commands"] >= 0.9 * s["sim_time_s"] * 10
     ages = [c["path_age_s"] for c in cycles]     # the path under the aim, rebuilt now and then
     assert all(a is not None and a >= 0 for a in ages) and min(ages) == 0 < max(ages)
+    # which critics moved it off the heading's pick, on every cycle the DWA chose a sample
+    pulls = [c["pull"] for c in cycles if c["pull"] is not None]
+    assert len(pulls) > 0.5 * len(cycles)
+    assert any(not p["same"] and p["terms"].get("heading", 0) < 0 for p in pulls)
     gives_way = [c for c in cycles if c["mode"] in ("retreating", "yielding")]
     assert gives_way and all(c["rules"].get("retreat_from", {}).get("id") == "agv1"
                              or "agv1" in c["rules"].get("yield_at_crossing_to", {})

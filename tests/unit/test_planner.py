@@ -96,6 +96,27 @@ def test_sigma_normalisation_makes_scores_unit_free():
     assert a.v == pytest.approx(v[np.argmax(total)])
 
 
+def test_a_plan_asked_for_scores_records_the_terms_that_picked_it():
+    fast = lambda c: c.v + 0.1                        # noqa: E731
+    left = lambda c: c.w + 2.0                        # noqa: E731
+    core = DwaCore(PlannerParams(), ROBOT, [Prefer("fast", 0.3, fast),
+                                            Prefer("left", 0.7, left, illegal_fn=lambda c:
+                                                   c.w > 0.2)])
+    plan, found = core.evaluate(ctx_at([0, 0, 0], v=0.5, want_scores=True))
+    choice = plan.choice
+    assert found and choice.by == "scores" and set(choice.terms) == {"fast", "left"}
+    ok = choice.admissible
+    assert not ok[plan.samples[:, 1] > 0.2].any() and ok.sum() == plan.n_admissible
+    # each term is the weight over the critic's sum on the admissible samples (eq 13)
+    v, w = plan.samples[:, 0], plan.samples[:, 1]
+    assert choice.terms["left"] == pytest.approx(0.7 * (w + 2.0) / (w + 2.0)[ok].sum())
+    total = choice.terms["fast"] + choice.terms["left"]
+    assert choice.index == int(np.argmax(np.where(ok, total, -np.inf)))
+    assert (plan.v, plan.w) == (v[choice.index], w[choice.index])
+    plain, _ = core.evaluate(ctx_at([0, 0, 0], v=0.5))
+    assert plain.choice is None and (plain.v, plain.w) == (plan.v, plan.w)
+
+
 def test_illegal_samples_are_counted_and_never_chosen():
     ctx = ctx_at([0, 0, 0], v=0.5)
     core = DwaCore(PlannerParams(), ROBOT, [
