@@ -31,6 +31,7 @@ PLUGIN_COMMANDS = {
     "inject": ("inject", "inject a fault into a running fleet"),
     "router": ("router", "run a Zenoh router (rendezvous for clients on a LAN)"),
     "secure": ("secure", "generate credentials, an ACL and per-process Zenoh configs"),
+    "compare": ("compare", "compare two evaluations run by run: which floors got faster"),
     "results": ("results", "render the committed result files (docs/results) into the docs"),
     "docs": ("docs", "write the generated docs (docs/protocol.md, docs/scenarios.md)"),
 }
