@@ -429,19 +429,24 @@ def _carry_out(fleet: Fleet, watch: _Watch, phase: str, d: dict) -> None:
                 fleet.start_agent(agent)   # rejoins with a fresh map from where its AGV stands
 
 
+def num(x, fmt: str) -> str:
+    """A table cell: the value in `fmt`, or '-' when there is none."""
+    return "-" if x is None else format(x, fmt)
+
+
 def print_table(summary: dict, out: Path, stream=sys.stdout) -> None:
     s = summary
     print(f"\n{s['scenario']}  planner={s['planner']}  seed={s['seed']}  mode={s['mode']}  "
           f"end={s['end_reason']} at {s['sim_time_s']} s", file=stream)
-    print(f"{'agent':<10}{'reached':>8}{'time_s':>9}{'lb_s':>8}{'path_m':>9}{'clear_m':>9}"
-          f"{'effort':>9}", file=stream)
+    # time = lb + detour (the extra length at full speed) + slow (the rest, below full speed)
+    print(f"{'agent':<10}{'reached':>8}{'time_s':>9}{'lb_s':>8}{'detour_s':>10}{'slow_s':>8}"
+          f"{'path_m':>9}{'clear_m':>9}{'effort':>9}", file=stream)
     for i, a in s["agents"].items():
-        t = "-" if a["time_s"] is None else f"{a['time_s']:.1f}"
-        lb = "-" if a.get("lb_time_s") is None else f"{a['lb_time_s']:.1f}"
-        c = "-" if a["min_obstacle_clearance_m"] is None else f"{a['min_obstacle_clearance_m']:.2f}"
-        e = "-" if a["control_effort"] is None else f"{a['control_effort']:.2f}"
-        print(f"{i:<10}{'yes' if a['reached'] else 'no':>8}{t:>9}{lb:>8}"
-              f"{a['path_length_m']:>9.2f}{c:>9}{e:>9}", file=stream)
+        print(f"{i:<10}{'yes' if a['reached'] else 'no':>8}{num(a['time_s'], '.1f'):>9}"
+              f"{num(a.get('lb_time_s'), '.1f'):>8}{num(a.get('detour_s'), '.1f'):>10}"
+              f"{num(a.get('slow_s'), '.1f'):>8}{a['path_length_m']:>9.2f}"
+              f"{num(a['min_obstacle_clearance_m'], '.2f'):>9}"
+              f"{num(a['control_effort'], '.2f'):>9}", file=stream)
     sep = s["min_separation_m"]
     print(f"success={s['success']}  collisions={len(s['collisions'])}  "
           f"min_separation_m={'-' if sep is None else f'{sep:.2f}'}  "

@@ -207,10 +207,15 @@ class SummaryBuilder:
         for i, ag in sorted(self.agents.items()):
             reached = ag.arrived_t is not None and ag.arrived_t <= duration
             st = ag.stats
+            time_s = round(ag.arrived_t, 3) if ag.arrived_t is not None else None
+            detour, slow = time_split(time_s if reached else None, _r(lbs[i], 3),
+                                      ag.path_length, ag.v_max)
             agents[i] = {
                 "reached": reached,
-                "time_s": round(ag.arrived_t, 3) if ag.arrived_t is not None else None,
+                "time_s": time_s,
                 "lb_time_s": _r(lbs[i], 3),
+                "detour_s": detour,
+                "slow_s": slow,
                 "path_length_m": round(ag.path_length, 4),
                 "min_obstacle_clearance_m": _r(ag.min_clearance),
                 "min_wall_clearance_m": _r(ag.min_wall),
@@ -265,6 +270,17 @@ class SummaryBuilder:
                 "watchdog_stops": (self.end or {}).get("watchdog_stops"),
             },
         }
+
+
+def time_split(time_s, lb_time_s, path_length_m, v_max):
+    """Where an AGV's time above its lower bound went, (detour_s, slow_s): the extra length it
+    drove over the bound's path, at full speed, and the rest, spent below full speed
+    (starting, braking, turning, waiting). lb + detour + slow = time; (None, None) without a
+    time or a bound."""
+    if time_s is None or lb_time_s is None or not v_max > 0:
+        return None, None
+    detour = max(0.0, path_length_m / v_max - lb_time_s)
+    return round(detour, 3), round(time_s - lb_time_s - detour, 3)
 
 
 def _r(x, nd: int = 4):

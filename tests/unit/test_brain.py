@@ -4,7 +4,7 @@ tracking error)."""
 from types import SimpleNamespace
 
 import pytest
-from agv_tools.summary_builder import SummaryBuilder
+from agv_tools.summary_builder import SummaryBuilder, time_split
 
 from agv_agent.brain import AgentBrain
 from world_sim.scenario import agent_config, builtin_path, load_scenario
@@ -49,6 +49,15 @@ def test_summary_reports_the_agents_counters():
     a = b.summary()["agents"]["agv1"]
     assert (a["mpc_fallbacks"], a["control_effort"], a["tracking_error_mean_m"]) == (
         3, 0.25, 0.004)
+
+
+def test_the_time_over_the_bound_splits_into_detour_and_slow():
+    # 10 m of bound and 12 m driven at 0.8 m/s: 2.5 s of detour; 20 s in all: 5 s slow
+    assert time_split(20.0, 12.5, 12.0, 0.8) == (2.5, 5.0)
+    # a path no longer than the bound's (it ends within the goal tolerance): no detour
+    assert time_split(14.0, 12.5, 9.9, 0.8) == (0.0, 1.5)
+    assert time_split(None, 12.5, 12.0, 0.8) == (None, None)
+    assert time_split(20.0, None, 12.0, 0.8) == (None, None)
 
 
 def test_replan_every_2_plans_every_other_cycle_and_the_mpc_tracks_in_between(tmp_path):

@@ -56,6 +56,11 @@ def test_agvs_meeting_head_on_in_a_two_lane_corridor_pass_without_giving_way():
     s, modes = run(crossing("corridor", 0))
     assert s["success"] and s["collisions"] == []
     assert s["efficiency"] <= 1.5, s["efficiency"]
+    # each one's time over its bound, split: the swerve round the other, and below full speed
+    for a in s["agents"].values():
+        assert a["lb_time_s"] + a["detour_s"] + a["slow_s"] == pytest.approx(a["time_s"],
+                                                                            abs=2e-3)
+        assert a["detour_s"] > 0.0 and a["slow_s"] > 0.0
     assert not any({"retreating", "yielding"} & set(m) for m in modes.values()), \
         {i: sorted(set(m)) for i, m in modes.items()}
 
