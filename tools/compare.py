@@ -23,6 +23,7 @@ import statistics
 import sys
 from pathlib import Path
 
+from agv_tools.text_table import aligned, cell
 from scipy.stats import wilcoxon
 
 MIN_TEST_RUNS = 6          # fewer paired differences than this give no p-value worth printing
@@ -137,10 +138,6 @@ def compare(base: list[dict], new: list[dict], variants: tuple[str, str] | None 
             "all": summarise(pairs, same), "failed": failed, "moved_most": moved}
 
 
-def _num(x, fmt: str) -> str:
-    return "-" if x is None else format(x, fmt)
-
-
 def render(result: dict, title: str) -> str:
     rows = [("category", "runs", "faster", "slower", "same", "failed base/new",
              "efficiency base -> new", "median ratio", "wilcoxon p")]
@@ -148,11 +145,9 @@ def render(result: dict, title: str) -> str:
         rows.append((name, str(s["runs"]), str(s["faster"]), str(s["slower"]), str(s["same"]),
                      f"{s['failed_base_only'] + s['failed_both']}/"
                      f"{s['failed_new_only'] + s['failed_both']}",
-                     f"{_num(s['efficiency_base'], '.3f')} -> {_num(s['efficiency_new'], '.3f')}",
-                     _num(s["median_ratio"], ".3f"), _num(s["p_value"], ".3g")))
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    lines = [title, ""] + ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip()
-                           for r in rows]
+                     f"{cell(s['efficiency_base'], '.3f')} -> {cell(s['efficiency_new'], '.3f')}",
+                     cell(s["median_ratio"], ".3f"), cell(s["p_value"], ".3g")))
+    lines = [title, ""] + [line.rstrip() for line in aligned(rows)]
     if result["unpaired"]:
         alone = ", ".join(f"{n} of {k}" for k, n in sorted(result["unpaired"].items()))
         lines.append(f"\nleft out, with no partner of the same floor, seed and planner: "

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import tomli_w
+from agv_tools.text_table import aligned
 from tqdm import tqdm
 
 from agv_agent.kinds import MAP_KINDS
@@ -319,11 +320,8 @@ def print_table(rows: list[dict], stream=sys.stdout) -> None:
             "makespan_s_mean", "efficiency_mean", "efficiency_worst", "path_length_m_mean",
             "tracking_error_m_mean",
             "control_effort_mean"]
-    widths = [max(len(c), *(len(str(r[c])) for r in rows)) for c in cols]
-    print("  ".join(c.ljust(w) for c, w in zip(cols, widths, strict=True)), file=stream)
-    for r in rows:
-        print("  ".join(str(r[c]).ljust(w) for c, w in zip(cols, widths, strict=True)),
-              file=stream)
+    for line in aligned([cols] + [[str(r[c]) for c in cols] for r in rows]):
+        print(line, file=stream)
 
 
 def main(args) -> int:

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import zenoh
 from agv_tools.summary_builder import SummaryBuilder
+from agv_tools.text_table import cell
 
 from agv_agent import protocol
 from agv_agent.lifeline import Lifeline
@@ -429,11 +430,6 @@ def _carry_out(fleet: Fleet, watch: _Watch, phase: str, d: dict) -> None:
                 fleet.start_agent(agent)   # rejoins with a fresh map from where its AGV stands
 
 
-def num(x, fmt: str) -> str:
-    """A table cell: the value in `fmt`, or '-' when there is none."""
-    return "-" if x is None else format(x, fmt)
-
-
 def print_table(summary: dict, out: Path, stream=sys.stdout) -> None:
     s = summary
     print(f"\n{s['scenario']}  planner={s['planner']}  seed={s['seed']}  mode={s['mode']}  "
@@ -442,11 +438,11 @@ def print_table(summary: dict, out: Path, stream=sys.stdout) -> None:
     print(f"{'agent':<10}{'reached':>8}{'time_s':>9}{'lb_s':>8}{'detour_s':>10}{'slow_s':>8}"
           f"{'path_m':>9}{'clear_m':>9}{'effort':>9}", file=stream)
     for i, a in s["agents"].items():
-        print(f"{i:<10}{'yes' if a['reached'] else 'no':>8}{num(a['time_s'], '.1f'):>9}"
-              f"{num(a.get('lb_time_s'), '.1f'):>8}{num(a.get('detour_s'), '.1f'):>10}"
-              f"{num(a.get('slow_s'), '.1f'):>8}{a['path_length_m']:>9.2f}"
-              f"{num(a['min_obstacle_clearance_m'], '.2f'):>9}"
-              f"{num(a['control_effort'], '.2f'):>9}", file=stream)
+        print(f"{i:<10}{'yes' if a['reached'] else 'no':>8}{cell(a['time_s'], '.1f'):>9}"
+              f"{cell(a.get('lb_time_s'), '.1f'):>8}{cell(a.get('detour_s'), '.1f'):>10}"
+              f"{cell(a.get('slow_s'), '.1f'):>8}{a['path_length_m']:>9.2f}"
+              f"{cell(a['min_obstacle_clearance_m'], '.2f'):>9}"
+              f"{cell(a['control_effort'], '.2f'):>9}", file=stream)
     sep = s["min_separation_m"]
     print(f"success={s['success']}  collisions={len(s['collisions'])}  "
           f"min_separation_m={'-' if sep is None else f'{sep:.2f}'}  "

@@ -17,6 +17,8 @@ import re
 import sys
 from pathlib import Path
 
+from agv_tools.text_table import cell
+
 DEFAULT_DIR = Path("docs/results")
 DEFAULT_TARGETS = (Path("README.md"), Path("docs/benchmarks.md"))
 _BLOCK = re.compile(r"(<!-- results:(?P<tag>(?P<name>[\w.-]+)(?::(?P<view>\w+))?) -->\n)"
@@ -31,17 +33,13 @@ class ResultsError(ValueError):
     """A result file or a block that cannot be rendered; str() names the file."""
 
 
-def _num(value, fmt: str) -> str:
-    return "-" if value is None else format(value, fmt)
-
-
 def _row(t: dict) -> list[str]:
     """A table row of an eval result: efficiency is makespan / its lower bound (1 is best)."""
     ok = round(t["success_rate"] * t["runs"])
     return [t["scenario"], t["variant"], f"{ok}/{t['runs']}", str(t["collisions"]),
-            _num(t["min_separation_m"], ".3f"), _num(t["makespan_s_mean"], ".1f"),
-            f"{_num(t['efficiency_mean'], '.2f')} / {_num(t['efficiency_worst'], '.2f')}",
-            _num(t["path_length_m_mean"], ".1f")]
+            cell(t["min_separation_m"], ".3f"), cell(t["makespan_s_mean"], ".1f"),
+            f"{cell(t['efficiency_mean'], '.2f')} / {cell(t['efficiency_worst'], '.2f')}",
+            cell(t["path_length_m_mean"], ".1f")]
 
 
 def failures(runs: list[dict]) -> list[str]:
@@ -136,8 +134,8 @@ def render(data: dict, source: str = "<result>", view: str = "scenarios") -> str
             head[1] = "tracker"
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for t in table:
-            cells = _row(t) + ([_num(t.get("control_effort_mean"), ".2f"),
-                                _num(t.get("tracking_error_m_mean"), ".4f")] if tracker else [])
+            cells = _row(t) + ([cell(t.get("control_effort_mean"), ".2f"),
+                                cell(t.get("tracking_error_m_mean"), ".4f")] if tracker else [])
             lines.append("| " + " | ".join(cells) + " |")
     except (KeyError, TypeError, ValueError) as exc:
         raise ResultsError(f"{source}: not an eval result file ({type(exc).__name__}: {exc}); "

@@ -208,12 +208,12 @@ class SummaryBuilder:
             reached = ag.arrived_t is not None and ag.arrived_t <= duration
             st = ag.stats
             time_s = round(ag.arrived_t, 3) if ag.arrived_t is not None else None
-            detour, slow = time_split(time_s if reached else None, _r(lbs[i], 3),
-                                      ag.path_length, ag.v_max)
+            lb = _r(lbs[i], 3)
+            detour, slow = time_split(time_s if reached else None, lb, ag.path_length, ag.v_max)
             agents[i] = {
                 "reached": reached,
                 "time_s": time_s,
-                "lb_time_s": _r(lbs[i], 3),
+                "lb_time_s": lb,
                 "detour_s": detour,
                 "slow_s": slow,
                 "path_length_m": round(ag.path_length, 4),

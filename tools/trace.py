@@ -176,7 +176,7 @@ def pull(plan, against: str = "heading", floor: float = 0.005) -> dict | None:
     the number of admissible samples (so 1.0 is a critic's whole weight at its mean score).
     Terms below `floor` are left out. None when the plan has no choice record (not planned
     this cycle, nothing admissible, or no such critic)."""
-    choice = getattr(plan, "choice", None)
+    choice = plan.choice
     if choice is None or against not in choice.terms:
         return None
     ok = choice.admissible
@@ -186,9 +186,9 @@ def pull(plan, against: str = "heading", floor: float = 0.005) -> dict | None:
     terms = {name: round(float(n * (t[i] - t[ref])), 3) for name, t in choice.terms.items()}
     terms = dict(sorted(((k, d) for k, d in terms.items() if abs(d) >= floor),
                         key=lambda kv: -kv[1]))
-    v, w = (float(x) for x in plan.samples[ref]) if plan.samples is not None else (None, None)
-    return {"by": choice.by, "same": ref == i, "against": against,
-            "against_vw": None if v is None else [round(v, 3), round(w, 3)], "terms": terms}
+    v, w = (round(float(x), 3) for x in plan.samples[ref])   # filled with the choice
+    return {"by": choice.by, "same": ref == i, "against": against, "against_vw": [v, w],
+            "terms": terms}
 
 
 def _aim(brain: AgentBrain, mode: str):

@@ -72,9 +72,10 @@ class DwaCore:
                 raw[c.name] = s
             norm = float(s[ok].sum()) if ok.any() else 0.0
             if norm > 0.0:
-                total += (weight / norm) * s       # eq 13 sigma, then the weight
+                term = (weight / norm) * s         # eq 13 sigma, then the weight
+                total += term
                 if terms is not None:
-                    terms[c.name] = (weight / norm) * s
+                    terms[c.name] = term
         n_ok = int(np.count_nonzero(ok))
         found = n_ok > 0
         choice = None
