@@ -3,6 +3,7 @@
   agv-fleet trace RUN_DIR --agent agv6                    every 2 s of sim time
   agv-fleet trace RUN_DIR --agent agv6 --from 30 --to 60 --every 0.5
   agv-fleet trace RUN_DIR --agent agv6 --json             one JSON object per line
+  agv-fleet trace RUN_DIR --agent agv6 --causes           its time below full speed, by cause
 
 Each printed cycle: the pose, the mode and command, how many samples were admissible and what
 cut the others, where the heading term aimed and how old the path under that aim is (it is
@@ -12,6 +13,10 @@ the planner was handed, with the age of its information, and which critics pulle
 sample away from the one the heading term liked best ("pull: gap +0.63  heading -0.20": each
 critic's weighted score of the chosen sample minus that of the heading's pick, in units of
 its mean over the admissible samples; the heading's own loss is what the others paid for).
+
+`--causes` gives each cycle before the AGV arrives one cause of the speed it lost (turning
+on the spot, held by other AGVs' reach, a priority rule, a critic that traded speed, ...;
+tools/slow_causes.py) and sums (1 - |v| / v_max) dt per cause: the summary's `slow_s`, split.
 
 The brain is the agent's own (`AgentBrain`, from the config the world would give it); its
 inputs are the log's sense messages for that AGV and everyone's state messages, passed through
@@ -33,6 +38,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+from agv_tools import slow_causes
 from agv_tools.mcap_log import McapLog
 
 from agv_agent.brain import AgentBrain
@@ -52,6 +58,9 @@ def add_arguments(p) -> None:
     p.add_argument("--every", type=float, default=2.0, help="print every S sim s (default 2)")
     p.add_argument("--ns", default="agv", help="key prefix of the run (default agv)")
     p.add_argument("--json", action="store_true", help="one JSON object per line")
+    p.add_argument("--causes", action="store_true",
+                   help="instead of cycles, the seconds below full speed per cause "
+                        "(tools/slow_causes.py), from --from to --to")
 
 
 class TraceError(Exception):
@@ -134,6 +143,7 @@ def trace(cfg: dict, senses: list[dict], states: dict[str, list[dict]], t_from: 
     forget_s = brain.forget_s            # older states the planner does not use (ghosts)
     produced = {}
     next_print = t_from
+    near = getattr(getattr(brain.planner, "p", None), "approach_radius", 0.0)
     for sense in senses:
         tick, t = sense["tick"], sense["t"]
         if t > t_to:
@@ -160,6 +170,8 @@ def trace(cfg: dict, senses: list[dict], states: dict[str, list[dict]], t_from: 
                 "rules": rules_state(brain, t),
                 "aim": _aim(brain, out.state["mode"]),
                 "path_age_s": _path_age(brain, t),
+                "near_goal": bool(math.hypot(brain.goal[0] - pose[0],
+                                             brain.goal[1] - pose[1]) < near),
                 "pull": pull(plan),
                 "neighbours": [{"id": nb.id, "priority": nb.priority, "mode": nb.mode,
                                 "age_s": round(nb.age_s, 1), "ignored": nb.age_s > forget_s,
@@ -248,6 +260,20 @@ def _line(r: dict) -> str:
     return "\n".join(lines)
 
 
+def _print_causes(agent: str, cycles: list[dict], cfg: dict, as_json: bool) -> None:
+    v_max = float(cfg["agent"]["robot"]["v_max"])
+    dt = 1.0 / float(cfg["world"]["control_hz"])
+    lost = slow_causes.tally(cycles, v_max, dt)
+    if as_json:
+        print(json.dumps({"agent": agent, "slow_s": round(sum(lost.values()), 2),
+                          "causes": lost}))
+        return
+    print(f"{agent}: {sum(lost.values()):.1f} s below full speed ({v_max} m/s) before it "
+          f"arrived, by cause:")
+    for why, s in lost.items():
+        print(f"  {s:6.1f} s  {why}")
+
+
 def main(args) -> int:
     try:
         cfg, start, senses, states, recorded = load_run(Path(args.run_dir), args.agent,
@@ -255,13 +281,19 @@ def main(args) -> int:
     except TraceError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    produced = {}
-    for r in trace(cfg, senses, states, args.t_from, args.t_to, args.every):
+    produced, cycles = {}, []
+    every = 0.0 if args.causes else args.every     # the causes need every cycle's choice
+    for r in trace(cfg, senses, states, args.t_from, args.t_to, every):
         if "check" in r:
             produced = r["check"]
+        elif r["t"] + 1e-9 < args.t_from:
             continue
-        if r["t"] + 1e-9 >= args.t_from:
+        elif args.causes:
+            cycles.append(r)
+        else:
             print(json.dumps(r) if args.json else _line(r), flush=True)
+    if args.causes:
+        _print_causes(args.agent, cycles, cfg, args.json)
     check = compare(produced, recorded)
     check["mode"] = start.get("mode", "lockstep")
     if args.json:

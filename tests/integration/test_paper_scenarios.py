@@ -59,3 +59,15 @@ def test_trace_reproduces_the_run_and_names_whom_the_agv_gives_way_to(corridor):
     assert gives_way and all(c["rules"].get("retreat_from", {}).get("id") == "agv1"
                              or "agv1" in c["rules"].get("yield_at_crossing_to", {})
                              for c in gives_way), gives_way[:3]
+
+
+def test_trace_causes_account_for_the_agvs_slow_time(corridor):
+    out, s = corridor
+    p = run("trace", str(out), "--agent", "agv2", "--causes", "--json")
+    assert p.returncode == 0, p.stderr
+    result = json.loads(p.stdout.splitlines()[0])
+    # the seconds below full speed are the summary's slow_s (commanded vs actual speed: the
+    # command leads by a cycle), and the lower AGV of the single lane lost time to the rules
+    assert result["slow_s"] == pytest.approx(s["agents"]["agv2"]["slow_s"], abs=0.5)
+    assert sum(result["causes"].values()) == pytest.approx(result["slow_s"], abs=0.02)
+    assert any(k.startswith("rules: ") for k in result["causes"]), result
