@@ -4,6 +4,7 @@
   agv-fleet trace RUN_DIR --agent agv6 --from 30 --to 60 --every 0.5
   agv-fleet trace RUN_DIR --agent agv6 --json             one JSON object per line
   agv-fleet trace RUN_DIR --agent agv6 --causes           its time below full speed, by cause
+  agv-fleet trace RUN_DIR --causes                        the same for every AGV, and the fleet
 
 Each printed cycle: the pose, the mode and command, how many samples were admissible and what
 cut the others, where the heading term aimed and how old the path under that aim is (it is
@@ -17,6 +18,7 @@ its mean over the admissible samples; the heading's own loss is what the others 
 `--causes` gives each cycle before the AGV arrives one cause of the speed it lost (turning
 on the spot, held by other AGVs' reach, a priority rule, a critic that traded speed, ...;
 tools/slow_causes.py) and sums (1 - |v| / v_max) dt per cause: the summary's `slow_s`, split.
+Without --agent it does so for every AGV of the run, one line each, and sums the fleet's.
 
 The brain is the agent's own (`AgentBrain`, from the config the world would give it); its
 inputs are the log's sense messages for that AGV and everyone's state messages, passed through
@@ -48,7 +50,8 @@ from agv_agent.protocol import Keys
 
 def add_arguments(p) -> None:
     p.add_argument("run_dir", help="a run's output folder (holds fleet.mcap)")
-    p.add_argument("--agent", required=True, help="the AGV to trace, e.g. agv6")
+    p.add_argument("--agent", help="the AGV to trace, e.g. agv6 (with --causes, default: "
+                                    "every AGV of the run)")
     p.add_argument("--scenario", help="scenario name or TOML (default: RUN_DIR/scenario.toml, "
                                       "else the built-in the log names)")
     p.add_argument("--from", dest="t_from", type=float, default=0.0, metavar="S",
@@ -260,27 +263,39 @@ def _line(r: dict) -> str:
     return "\n".join(lines)
 
 
-def _print_causes(agent: str, cycles: list[dict], cfg: dict, as_json: bool) -> None:
-    v_max = float(cfg["agent"]["robot"]["v_max"])
-    dt = 1.0 / float(cfg["world"]["control_hz"])
-    lost = slow_causes.tally(cycles, v_max, dt)
-    if as_json:
-        print(json.dumps({"agent": agent, "slow_s": round(sum(lost.values()), 2),
-                          "causes": lost}))
-        return
-    print(f"{agent}: {sum(lost.values()):.1f} s below full speed ({v_max} m/s) before it "
-          f"arrived, by cause:")
-    for why, s in lost.items():
-        print(f"  {s:6.1f} s  {why}")
+def _causes_line(agent: str, lost: dict, v_max: float) -> str:
+    causes = ", ".join(f"{why} {sec:.1f}" for why, sec in lost.items() if sec >= 0.05) or "none"
+    return f"{agent}: {sum(lost.values()):.1f} s below full speed ({v_max} m/s): {causes}"
 
 
-def main(args) -> int:
-    try:
-        cfg, start, senses, states, recorded = load_run(Path(args.run_dir), args.agent,
-                                                        args.scenario, args.ns)
-    except TraceError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+def _check_line(check: dict) -> str:
+    if check["first_divergence_tick"] is None:
+        return f"reproduced {check['exact']}/{check['commands']} recorded commands exactly"
+    hint = ("a realtime run's message timing is not in the log"
+            if check["mode"] == "realtime" else
+            "the code or the scenario differs from the run's")
+    return (f"diverged at tick {check['first_divergence_tick']}: recorded "
+            f"{check['recorded']}, traced {check['traced']} ({check['exact']}/"
+            f"{check['commands']} exact; {hint})")
+
+
+def agents_of(run_dir: Path, ns: str) -> list[str]:
+    """The AGVs of a recorded run, from its start event."""
+    log_path = run_dir / "fleet.mcap"
+    if not log_path.exists():
+        raise TraceError(f"{log_path}: no log (was the run recorded? `agv-fleet run` records "
+                         f"unless --no-record)")
+    for m, msg in McapLog(log_path).decoded():
+        if m.msg_type == "events" and msg.get("kind") == "start":
+            return sorted((msg.get("detail") or {}).get("agents_info", {}))
+    raise TraceError(f"{log_path}: no start event in the log (namespace {ns!r}? pass --ns)")
+
+
+def _trace_one(args, agent: str, printing: bool):
+    """Trace one AGV: print its cycles (when `printing`), and return (the cycles kept for
+    --causes, its config, the reproduction check)."""
+    cfg, start, senses, states, recorded = load_run(Path(args.run_dir), agent,
+                                                    args.scenario, args.ns)
     produced, cycles = {}, []
     every = 0.0 if args.causes else args.every     # the causes need every cycle's choice
     for r in trace(cfg, senses, states, args.t_from, args.t_to, every):
@@ -290,21 +305,44 @@ def main(args) -> int:
             continue
         elif args.causes:
             cycles.append(r)
-        else:
+        elif printing:
             print(json.dumps(r) if args.json else _line(r), flush=True)
-    if args.causes:
-        _print_causes(args.agent, cycles, cfg, args.json)
     check = compare(produced, recorded)
     check["mode"] = start.get("mode", "lockstep")
-    if args.json:
-        print(json.dumps({"check": check}))
-    elif check["first_divergence_tick"] is None:
-        print(f"reproduced {check['exact']}/{check['commands']} recorded commands exactly")
-    else:
-        hint = ("a realtime run's message timing is not in the log"
-                if check["mode"] == "realtime" else
-                "the code or the scenario differs from the run's")
-        print(f"diverged at tick {check['first_divergence_tick']}: recorded "
-              f"{check['recorded']}, traced {check['traced']} ({check['exact']}/"
-              f"{check['commands']} exact; {hint})")
+    return cycles, cfg, check
+
+
+def main(args) -> int:
+    if args.agent is None and not args.causes:
+        print("error: say which AGV to trace with --agent ID (--causes alone sums the causes "
+              "for every AGV of the run)", file=sys.stderr)
+        return 2
+    try:
+        agents = [args.agent] if args.agent else agents_of(Path(args.run_dir), args.ns)
+        fleet: dict[str, float] = {}
+        for agent in agents:
+            cycles, cfg, check = _trace_one(args, agent, printing=True)
+            if args.causes:
+                v_max = float(cfg["agent"]["robot"]["v_max"])
+                lost = slow_causes.tally(cycles, v_max,
+                                         1.0 / float(cfg["world"]["control_hz"]))
+                for why, sec in lost.items():
+                    fleet[why] = fleet.get(why, 0.0) + sec
+                if args.json:
+                    print(json.dumps({"agent": agent, "slow_s": round(sum(lost.values()), 2),
+                                      "causes": lost, "check": check}), flush=True)
+                else:
+                    print(_causes_line(agent, lost, v_max), flush=True)
+                    if check["first_divergence_tick"] is not None:
+                        print("  " + _check_line(check))
+            elif args.json:
+                print(json.dumps({"check": check}))
+            else:
+                print(_check_line(check))
+    except TraceError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.causes and len(agents) > 1 and not args.json:
+        total = dict(sorted(fleet.items(), key=lambda kv: -kv[1]))
+        print(_causes_line("fleet", {k: round(v, 2) for k, v in total.items()}, v_max))
     return 0

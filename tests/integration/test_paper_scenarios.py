@@ -71,3 +71,9 @@ def test_trace_causes_account_for_the_agvs_slow_time(corridor):
     assert result["slow_s"] == pytest.approx(s["agents"]["agv2"]["slow_s"], abs=0.5)
     assert sum(result["causes"].values()) == pytest.approx(result["slow_s"], abs=0.02)
     assert any(k.startswith("rules: ") for k in result["causes"]), result
+    assert result["check"]["first_divergence_tick"] is None
+    # without --agent: every AGV of the run, then the fleet's sum
+    p = run("trace", str(out), "--causes")
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.splitlines()
+    assert [ln.split(":")[0] for ln in lines] == ["agv1", "agv2", "fleet"], lines

@@ -1,7 +1,9 @@
 """`agv-fleet trace`'s pull line: which critics moved the chosen sample off the heading's pick."""
+import argparse
+
 import numpy as np
 import pytest
-from agv_tools.trace import pull
+from agv_tools.trace import main, pull
 
 from agv_agent.planner.types import Choice, Plan
 
@@ -34,3 +36,9 @@ def test_pull_says_which_rule_overrode_the_scores_and_is_absent_without_a_choice
     p = pull(plan_of(3, heading=[0.1, 0.3, 0.2, 0.1], gap=[0.1, 0.1, 0.1, 0.1], by="escape"))
     assert p["by"] == "escape" and p["terms"] == {"heading": pytest.approx(-0.8)}
     assert pull(Plan(v=0.0, w=0.0, trajectory=np.zeros((1, 3)))) is None
+
+
+def test_trace_without_an_agent_says_what_to_pass(capsys):
+    args = argparse.Namespace(agent=None, causes=False, run_dir="nowhere", ns="agv")
+    assert main(args) == 2
+    assert "--agent ID" in capsys.readouterr().err
