@@ -22,6 +22,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import math
 import os
 import sys
 import threading
@@ -93,6 +94,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--in-process", action="store_true",
                         help="run each lockstep fleet in one process (the world's core and "
                              "every AGV's brain, no Zenoh): the same summaries, faster")
+    parser.add_argument("--causes", action="store_true",
+                        help="with --in-process: where each run's time below full speed went, "
+                             "by cause (as `trace --causes`), per category after the table")
     from agv_tools.cli import add_set_argument
 
     add_set_argument(parser)
@@ -241,7 +245,8 @@ def load_scenario_checked(scenario: str, planners) -> None:
         sc.with_overrides(planner=p)
 
 
-def run_job(job: Job, out: Path, index: int, in_process: bool = False, stop=None) -> dict:
+def run_job(job: Job, out: Path, index: int, in_process: bool = False, stop=None,
+            causes: bool = False) -> dict:
     from world_sim.scenario import load_scenario
 
     sc = load_scenario(job.scenario).with_overrides(
@@ -251,7 +256,7 @@ def run_job(job: Job, out: Path, index: int, in_process: bool = False, stop=None
         from agv_tools.inprocess import InProcessFleet
 
         run_dir.mkdir(parents=True, exist_ok=True)
-        s = InProcessFleet(sc).run()
+        s = InProcessFleet(sc, causes=causes).run()
         (run_dir / "summary.json").write_text(json.dumps(s, indent=2) + "\n")
         code = 0
     else:
@@ -274,7 +279,48 @@ def run_job(job: Job, out: Path, index: int, in_process: bool = False, stop=None
             tracking_error_m=_mean(a["tracking_error_mean_m"] for a in agents),
             control_effort=round(sum(a["control_effort"] or 0 for a in agents), 4),
             end_reason=s["end_reason"])
+        if causes:
+            row.update(run_causes(s))
     return row
+
+
+def run_causes(s: dict) -> dict:
+    """A run's seconds below full speed by cause: summed over its AGVs, and of the AGV that
+    arrived last (the one the makespan is)."""
+    agents = s["agents"]
+    fleet: dict[str, float] = {}
+    for a in agents.values():
+        for why, sec in a.get("slow_causes", {}).items():
+            fleet[why] = round(fleet.get(why, 0.0) + sec, 2)
+    last = max(agents.values(), key=lambda a: a["time_s"] if a["time_s"] is not None
+               else math.inf)
+    return {"slow_causes": fleet, "slow_causes_last": last.get("slow_causes", {})}
+
+
+def causes_lines(rows: list[dict], top: int = 4) -> list[str]:
+    """Per scenario and variant (and per category, as the table), the mean seconds per run
+    below full speed by cause, of the AGV that arrived last and of the whole fleet: the `top`
+    largest of each."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        if "slow_causes" in r:
+            groups.setdefault((r["scenario"], r["variant"]), []).append(r)
+            if r.get("category"):
+                groups.setdefault((f"{r['category']} (all)", r["variant"]), []).append(r)
+    lines = []
+    for (name, variant), rs in sorted(groups.items(),
+                                      key=lambda kv: (kv[0][0].endswith("(all)"), kv[0])):
+        parts = []
+        for key, who in (("slow_causes_last", "last AGV"), ("slow_causes", "fleet")):
+            total: dict[str, float] = {}
+            for r in rs:
+                for why, sec in r[key].items():
+                    total[why] = total.get(why, 0.0) + sec / len(rs)
+            best = sorted(total.items(), key=lambda kv: -kv[1])[:top]
+            parts.append(f"{who} {sum(total.values()):.1f} s: " + ", ".join(
+                f"{why} {sec:.1f}" for why, sec in best))
+        lines.append(f"{name} {variant} ({len(rs)} runs) - " + "; ".join(parts))
+    return lines
 
 
 def _mean(xs):
@@ -341,6 +387,11 @@ def main(args) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     in_process = getattr(args, "in_process", False)
+    causes = getattr(args, "causes", False)
+    if causes and not in_process:
+        print("error: --causes needs --in-process (it reads every AGV's choices as it runs)",
+              file=sys.stderr)
+        return 2
     # a fleet run is mostly its own processes' work: half the cores keeps the box responsive;
     # an in-process run is one busy process, one per core
     n_jobs = args.jobs or max(1, (os.cpu_count() or 2) // (1 if in_process else 2))
@@ -359,7 +410,7 @@ def main(args) -> int:
         pool = ThreadPoolExecutor(max_workers=n_jobs)
     stop = None if in_process else threading.Event()   # Ctrl-C ends the running fleets too
     try:
-        futures = {pool.submit(run_job, j, out, i, in_process, stop): j
+        futures = {pool.submit(run_job, j, out, i, in_process, stop, causes): j
                    for i, j in enumerate(jobs)}
         with tqdm(total=len(jobs), desc=f"eval {args.suite}", unit="run",
                   file=sys.stderr) as bar:
@@ -380,12 +431,17 @@ def main(args) -> int:
     with open(out / f"eval_{args.suite}.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
-        w.writerows(rows)
+        w.writerows({k: json.dumps(v) if isinstance(v, dict) else v for k, v in r.items()}
+                    for r in rows)
     from agv_tools.provenance import provenance
 
     (out / f"eval_{args.suite}.json").write_text(json.dumps(
         {"suite": args.suite, "provenance": provenance(), "in_process": in_process,
          "table": summary, "runs": rows}, indent=2) + "\n")
     print_table(summary)
+    if causes:
+        print("\nwhere the time below full speed went (mean s per run, largest causes):")
+        for line in causes_lines(rows):
+            print("  " + line)
     print(f"files: {out / f'eval_{args.suite}.csv'}, {out / f'eval_{args.suite}.json'}")
     return 0 if all(r["exit"] == 0 for r in rows) else 1

@@ -15,7 +15,9 @@ from __future__ import annotations
 from agv_agent import protocol
 from agv_agent.brain import AgentBrain
 from agv_agent.link import LinkLayer
+from agv_tools import slow_causes
 from agv_tools.summary_builder import SummaryBuilder
+from agv_tools.trace import cycle_fields
 from world_sim.node import start_detail
 from world_sim.scenario import Scenario, agent_config
 from world_sim.sim import Event, WorldSim
@@ -31,7 +33,7 @@ def _wire(msg_type: str, fields: dict) -> dict:
 class InProcessFleet:
     """One lockstep run; `run()` returns its summary (no timing block beyond the planner's)."""
 
-    def __init__(self, sc: Scenario, on_tick=None):
+    def __init__(self, sc: Scenario, on_tick=None, causes: bool = False):
         bad = [f.kind for f in sc.faults if f.kind in PROCESS_FAULTS]
         if bad:
             raise ValueError(f"{sc.name}: process faults ({', '.join(sorted(set(bad)))}) "
@@ -40,6 +42,9 @@ class InProcessFleet:
         self.sim = WorldSim(sc)
         self.builder = SummaryBuilder()
         self.on_tick = on_tick          # called with the fleet after every tick (tracing)
+        # each AGV's cycles as `trace --causes` reads them (the choice record on every
+        # cycle, which changes no decision); their tally goes in the summary as slow_causes
+        self.cycles: dict[str, list] | None = {a.id: [] for a in sc.agents} if causes else None
         self.brains: dict[str, AgentBrain] = {}
         self.links: dict[str, LinkLayer] = {}
         for a in sc.agents:
@@ -75,7 +80,9 @@ class InProcessFleet:
                 sense = senses[i]
                 link = self.links[i]
                 nbs = link.deliver(sense["tick"], sense["t"], sense["hear"], self.brains[i].dt)
-                out = self.brains[i].step(sense, nbs)
+                out = self.brains[i].step(sense, nbs, want_scores=self.cycles is not None)
+                if self.cycles is not None:
+                    self.cycles[i].append(cycle_fields(self.brains[i], out, sense["t"]))
                 states[i] = _wire("state", out.state)
                 cmd = _wire("cmd", {"tick": sense["tick"], "v": out.v, "w": out.w})
                 sim.command(i, cmd["v"], cmd["w"])
@@ -99,4 +106,10 @@ class InProcessFleet:
             self.builder.feed("stats", {"id": i, "tick": sim.tick, "t": sim.t,
                                         "counters": counters, "final": True})
         self._event(Event("run_end", sim.t, detail={"reason": reason, "ticks": sim.tick}))
-        return self.builder.summary()
+        summary = self.builder.summary()
+        if self.cycles is not None:
+            for i, cycles in self.cycles.items():
+                brain = self.brains[i]
+                summary["agents"][i]["slow_causes"] = slow_causes.tally(
+                    cycles, brain.robot.v_max, brain.dt)
+        return summary

@@ -146,7 +146,6 @@ def trace(cfg: dict, senses: list[dict], states: dict[str, list[dict]], t_from: 
     forget_s = brain.forget_s            # older states the planner does not use (ghosts)
     produced = {}
     next_print = t_from
-    near = getattr(getattr(brain.planner, "p", None), "approach_radius", 0.0)
     for sense in senses:
         tick, t = sense["tick"], sense["t"]
         if t > t_to:
@@ -163,19 +162,13 @@ def trace(cfg: dict, senses: list[dict], states: dict[str, list[dict]], t_from: 
         produced[tick] = (out.v, out.w)
         if printed:
             next_print = t + every
-            plan, pose = out.plan, out.state["pose"]
+            pose = out.state["pose"]
             yield {
-                "t": round(t, 2), "tick": tick, "pose": [round(x, 3) for x in pose],
-                "mode": out.state["mode"], "v": round(out.v, 3), "w": round(out.w, 3),
-                "planned": "plan_ms" in out.state,
-                "admissible": [plan.n_admissible, plan.n_samples],
-                "cut": {k: n for k, n in plan.rejected.items() if n},
+                **cycle_fields(brain, out, t),
+                "tick": tick, "pose": [round(x, 3) for x in pose], "w": round(out.w, 3),
                 "rules": rules_state(brain, t),
                 "aim": _aim(brain, out.state["mode"]),
                 "path_age_s": _path_age(brain, t),
-                "near_goal": bool(math.hypot(brain.goal[0] - pose[0],
-                                             brain.goal[1] - pose[1]) < near),
-                "pull": pull(plan),
                 "neighbours": [{"id": nb.id, "priority": nb.priority, "mode": nb.mode,
                                 "age_s": round(nb.age_s, 1), "ignored": nb.age_s > forget_s,
                                 "distance_m": round(math.hypot(nb.pose[0] - pose[0],
@@ -183,6 +176,20 @@ def trace(cfg: dict, senses: list[dict], states: dict[str, list[dict]], t_from: 
                                for nb in neighbours],
             }
     yield {"check": produced}
+
+
+def cycle_fields(brain: AgentBrain, out, t: float) -> dict:
+    """What a cycle's cause of lost speed is read from (tools/slow_causes.py): the mode, the
+    command, whether it planned, the samples admissible and cut, the pull, near the goal."""
+    plan, pose = out.plan, out.state["pose"]
+    near = getattr(getattr(brain.planner, "p", None), "approach_radius", 0.0)
+    return {"t": round(t, 2), "mode": out.state["mode"], "v": round(out.v, 3),
+            "planned": "plan_ms" in out.state,
+            "admissible": [plan.n_admissible, plan.n_samples],
+            "cut": {k: n for k, n in plan.rejected.items() if n},
+            "near_goal": bool(math.hypot(brain.goal[0] - pose[0],
+                                         brain.goal[1] - pose[1]) < near),
+            "pull": pull(plan)}
 
 
 def pull(plan, against: str = "heading", floor: float = 0.005) -> dict | None:

@@ -35,3 +35,23 @@ def test_every_suite_runs_each_planner_on_the_same_scenarios_and_seeds(tmp_path)
     # without --planners a suite keeps its own default
     assert {j.planner for j in evaluate.jobs_for(_args("dropout", "--n", "1"), tmp_path)} == {
         "improved"}
+
+
+def test_causes_of_a_run_and_their_means_per_scenario_and_category():
+    s = {"agents": {"agv1": {"time_s": 10.0, "slow_causes": {"speeding up": 1.0}},
+                    "agv2": {"time_s": 14.0, "slow_causes": {"turning on the spot": 2.0,
+                                                             "speeding up": 0.5}}}}
+    r = evaluate.run_causes(s)
+    assert r["slow_causes"] == {"speeding up": 1.5, "turning on the spot": 2.0}
+    assert r["slow_causes_last"] == s["agents"]["agv2"]["slow_causes"]     # the makespan AGV
+    rows = [{"scenario": "open: swap", "category": "open", "variant": "improved", **r},
+            {"scenario": "open: cross", "category": "open", "variant": "improved",
+             "slow_causes": {"rules: yielding": 4.0}, "slow_causes_last": {}},
+            {"scenario": "open: swap", "variant": "orca", "category": "open"}]   # none asked
+    lines = evaluate.causes_lines(rows, top=1)
+    assert lines == [
+        "open: cross improved (1 runs) - last AGV 0.0 s: ; fleet 4.0 s: rules: yielding 4.0",
+        "open: swap improved (1 runs) - last AGV 2.5 s: turning on the spot 2.0; "
+        "fleet 3.5 s: turning on the spot 2.0",
+        "open (all) improved (2 runs) - last AGV 1.2 s: turning on the spot 1.0; "
+        "fleet 3.8 s: rules: yielding 2.0"]

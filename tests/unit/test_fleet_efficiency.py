@@ -117,3 +117,17 @@ def test_sixteen_agvs_cross_a_warehouse_without_a_stand_off():
     assert s["success"] and s["collisions"] == [], (s["end_reason"], s["collisions"])
     assert s["efficiency"] <= 1.5, s["efficiency"]
     assert all(arrival_is_final(m) for m in modes.values())
+
+
+def test_in_process_causes_split_each_agvs_slow_time():
+    # a one-lane stand-off: the lower AGV's lost time is the rules', and the causes of every
+    # AGV add up to its slow_s (the command leads the actual speed by a cycle)
+    sc = crossing("aisle-1", 0)
+    s = InProcessFleet(sc, causes=True).run()
+    assert s["success"]
+    for i, a in s["agents"].items():
+        assert sum(a["slow_causes"].values()) == pytest.approx(a["slow_s"], abs=0.5), i
+    low = min(sc.agents, key=lambda a: a.priority).id
+    assert any(k.startswith("rules: ") for k in s["agents"][low]["slow_causes"])
+    # asking for the causes changes no decision
+    assert InProcessFleet(sc).run()["makespan_s"] == s["makespan_s"]
