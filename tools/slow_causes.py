@@ -2,8 +2,10 @@
 
 A cycle at commanded speed v costs (1 - |v| / v_max) dt seconds over driving it at full speed;
 summed over the cycles before the AGV arrives this is its `slow_s` of summary.json (up to the
-one-cycle lag of the actual speed behind the command). `trace --causes` re-runs the brain and
-hands each cycle's record (tools.trace) to `cause`, which names the first of these that holds:
+one-cycle lag of the actual speed behind the command). `trace --causes` (re-running the
+brain on a recorded run) and `eval --in-process --causes` (as the fleet runs) hand each
+cycle's record (tools.trace.cycle_fields) to `cause`, which names the first of these that
+holds:
 
   rules: <mode>         the priority rules hold or steer it (yielding, retreating, ...)
   turning on the spot   facing far off its path, it turns before it drives
