@@ -81,11 +81,12 @@ bench: $(STAMP)
 # the generated docs; then the benchmarks, on a machine doing nothing else. Commit docs/
 # afterwards. Takes hours on 2 cores.
 RESULT_RUNS := runs/results
-RESULT_NAMES := paper crossings crossings-heldout crossings-heldout-single crossings-camera warehouse-16 warehouse-32 random dropout tracker
+RESULT_NAMES := paper crossings crossings-heldout crossings-heldout-causes crossings-heldout-single crossings-camera warehouse-16 warehouse-32 random dropout tracker
 results: $(STAMP)
 	$(BIN)/agv-fleet eval paper --planners baseline,improved,orca --in-process --out $(RESULT_RUNS)/paper
 	$(BIN)/agv-fleet eval crossings --n 6 --planners improved,orca --map prior --in-process --out $(RESULT_RUNS)/crossings
 	$(BIN)/agv-fleet eval crossings --seed 5 --n 10 --cases swap,cross,corridor,doorway,pillars --planners improved,orca --map prior --in-process --out $(RESULT_RUNS)/crossings-heldout
+	$(BIN)/agv-fleet eval crossings --seed 5 --n 10 --cases swap,cross,corridor,doorway,pillars --planners improved --map prior --in-process --causes --out $(RESULT_RUNS)/crossings-heldout-causes
 	$(BIN)/agv-fleet eval crossings --seed 5 --n 10 --cases door-1,aisle-1 --planners improved --map prior --in-process --out $(RESULT_RUNS)/crossings-heldout-single
 	$(BIN)/agv-fleet eval crossings --n 6 --cases swap,cross,corridor,doorway,pillars --planners improved --map camera --in-process --out $(RESULT_RUNS)/crossings-camera
 	$(BIN)/agv-fleet eval warehouse --agents 16 --n 8 --in-process --out $(RESULT_RUNS)/warehouse-16

@@ -297,30 +297,37 @@ def run_causes(s: dict) -> dict:
     return {"slow_causes": fleet, "slow_causes_last": last.get("slow_causes", {})}
 
 
-def causes_lines(rows: list[dict], top: int = 4) -> list[str]:
+def causes_table(rows: list[dict], top: int = 4) -> list[dict]:
     """Per scenario and variant (and per category, as the table), the mean seconds per run
-    below full speed by cause, of the AGV that arrived last and of the whole fleet: the `top`
-    largest of each."""
+    below full speed by cause, of the AGV that arrived last (`last`) and of the whole fleet
+    (`fleet`): each a total and its `top` largest causes."""
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         if "slow_causes" in r:
             groups.setdefault((r["scenario"], r["variant"]), []).append(r)
             if r.get("category"):
                 groups.setdefault((f"{r['category']} (all)", r["variant"]), []).append(r)
-    lines = []
+    out = []
     for (name, variant), rs in sorted(groups.items(),
                                       key=lambda kv: (kv[0][0].endswith("(all)"), kv[0])):
-        parts = []
-        for key, who in (("slow_causes_last", "last AGV"), ("slow_causes", "fleet")):
+        row = {"scenario": name, "variant": variant, "runs": len(rs)}
+        for key, who in (("slow_causes_last", "last"), ("slow_causes", "fleet")):
             total: dict[str, float] = {}
             for r in rs:
                 for why, sec in r[key].items():
                     total[why] = total.get(why, 0.0) + sec / len(rs)
-            best = sorted(total.items(), key=lambda kv: -kv[1])[:top]
-            parts.append(f"{who} {sum(total.values()):.1f} s: " + ", ".join(
-                f"{why} {sec:.1f}" for why, sec in best))
-        lines.append(f"{name} {variant} ({len(rs)} runs) - " + "; ".join(parts))
-    return lines
+            row[f"{who}_s"] = sum(total.values())
+            row[who] = sorted(total.items(), key=lambda kv: -kv[1])[:top]
+        out.append(row)
+    return out
+
+
+def causes_lines(rows: list[dict], top: int = 4) -> list[str]:
+    """causes_table as text, a line per scenario (or category) and variant."""
+    return [f"{t['scenario']} {t['variant']} ({t['runs']} runs) - " + "; ".join(
+        f"{who} {t[key + '_s']:.1f} s: " + ", ".join(f"{why} {sec:.1f}" for why, sec in t[key])
+        for key, who in (("last", "last AGV"), ("fleet", "fleet")))
+        for t in causes_table(rows, top)]
 
 
 def _mean(xs):

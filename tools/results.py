@@ -4,7 +4,8 @@
   agv-fleet results --check    exit 1 when a block differs from what its file renders
 
 A block is the text between `<!-- results:NAME -->` and `<!-- /results:NAME -->` (or
-`results:NAME:totals`, a row per planner over each category or the whole suite); NAME is the
+`results:NAME:totals`, a row per planner over each category or the whole suite;
+`results:NAME:causes`, where the time below full speed went, of an `eval --causes`); NAME is the
 result file `docs/results/NAME.json`, written by `agv-fleet eval ... --out DIR` (its
 `eval_<suite>.json`, copied under a name of its own by `make results`). Each table is followed
 by the line naming the command, commit, date and machine the file came from, and by the runs
@@ -23,7 +24,8 @@ DEFAULT_DIR = Path("docs/results")
 DEFAULT_TARGETS = (Path("README.md"), Path("docs/benchmarks.md"))
 _BLOCK = re.compile(r"(<!-- results:(?P<tag>(?P<name>[\w.-]+)(?::(?P<view>\w+))?) -->\n)"
                     r"(?P<body>.*?)(<!-- /results:(?P=tag) -->)", re.S)
-VIEWS = ("scenarios", "totals")   # a row per scenario and planner; per category (or suite)
+VIEWS = ("scenarios", "totals", "causes")   # a row per scenario and planner; per category
+#   (or suite); where the time below full speed went (an `eval --causes` file)
 
 HEADER = ("scenario", "planner", "success", "collisions", "min sep m", "makespan s",
           "efficiency mean / worst", "path m")
@@ -122,6 +124,8 @@ def render(data: dict, source: str = "<result>", view: str = "scenarios") -> str
         return render_bench(data, source)
     if view not in VIEWS:
         raise ResultsError(f"{source}: no view {view!r} (one of {', '.join(VIEWS)})")
+    if view == "causes":
+        return render_causes(data, source)
     try:
         table, prov, runs = data["table"], data["provenance"], data.get("runs", [])
         if view == "totals":
@@ -144,6 +148,26 @@ def render(data: dict, source: str = "<result>", view: str = "scenarios") -> str
     fails = failures(runs)
     if fails:
         lines += ["", "Runs that failed:", *fails]
+    return "\n".join(lines) + "\n"
+
+
+def render_causes(data: dict, source: str) -> str:
+    """An `eval --in-process --causes` result as a table of where the time below full speed
+    went: per scenario, category and planner, the mean seconds per run of the AGV that
+    arrived last and of the whole fleet, each with its largest causes."""
+    from agv_tools.evaluate import causes_table
+
+    rows = causes_table(data.get("runs", []), top=3)
+    if not rows or "provenance" not in data:
+        raise ResultsError(f"{source}: no causes in its runs (write it with "
+                           "`agv-fleet eval SUITE --in-process --causes --out DIR`)")
+    lines = ["| scenario | planner | runs | last AGV s | its largest causes | fleet s | "
+             "its largest causes |", "|" + "---|" * 7]
+    for t in rows:
+        causes = {k: ", ".join(f"{why} {sec:.1f}" for why, sec in t[k]) for k in ("last", "fleet")}
+        lines.append(f"| {t['scenario']} | {t['variant']} | {t['runs']} | {t['last_s']:.1f} | "
+                     f"{causes['last']} | {t['fleet_s']:.1f} | {causes['fleet']} |")
+    lines += ["", provenance_line(data["provenance"], source)]
     return "\n".join(lines) + "\n"
 
 

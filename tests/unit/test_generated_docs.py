@@ -7,6 +7,8 @@ import dataclasses
 import json
 from pathlib import Path
 
+import pytest
+
 from agv_tools import docs, results
 from agv_tools.field_comments import field_comments
 from agv_tools.scenario_doc import paper_of, unit_of
@@ -136,3 +138,17 @@ def test_totals_aggregate_each_planner_over_the_suite_or_its_categories():
     text = results.render(_result([run("a", 1, True, "open"), run("a", 2, True, "narrow")]),
                           view="totals")
     assert "| narrow | a | 1/1 |" in text and "| open | a | 1/1 |" in text
+
+
+def test_the_causes_view_shows_where_the_time_below_full_speed_went():
+    runs = [{"scenario": "open: swap", "category": "open", "variant": "improved", "seed": s,
+             "exit": 0, "success": True, "collisions": 0,
+             "slow_causes": {"turning on the spot": 4.0 + s, "speeding up": 2.0},
+             "slow_causes_last": {"turning on the spot": 1.0 + s}} for s in (0, 1)]
+    text = results.render(_result(runs), "docs/results/x.json", "causes")
+    assert "| open: swap | improved | 2 | 1.5 | turning on the spot 1.5 | 6.5 | " \
+        "turning on the spot 4.5, speeding up 2.0 |" in text
+    assert "| open (all) | improved | 2 |" in text and "`docs/results/x.json`" in text
+    # a result without causes says how to write one
+    with pytest.raises(results.ResultsError, match="--causes"):
+        results.render(_result([]), "y.json", "causes")
