@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import tomli_w
+from agv_tools.slow_causes import combined
 from agv_tools.text_table import aligned
 from tqdm import tqdm
 
@@ -288,10 +289,7 @@ def run_causes(s: dict) -> dict:
     """A run's seconds below full speed by cause: summed over its AGVs, and of the AGV that
     arrived last (the one the makespan is)."""
     agents = s["agents"]
-    fleet: dict[str, float] = {}
-    for a in agents.values():
-        for why, sec in a.get("slow_causes", {}).items():
-            fleet[why] = round(fleet.get(why, 0.0) + sec, 2)
+    fleet = combined(a.get("slow_causes", {}) for a in agents.values())
     last = max(agents.values(), key=lambda a: a["time_s"] if a["time_s"] is not None
                else math.inf)
     return {"slow_causes": fleet, "slow_causes_last": last.get("slow_causes", {})}

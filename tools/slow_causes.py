@@ -68,3 +68,11 @@ def tally(records, v_max: float, dt: float) -> dict[str, float]:
             why = cause(r)
         lost[why] += max(0.0, 1.0 - abs(r["v"]) / v_max) * dt
     return {k: round(s, 2) for k, s in lost.most_common()}
+
+
+def combined(tallies) -> dict[str, float]:
+    """Several tallies (say, every AGV's of a run) summed per cause, largest first."""
+    total: Counter = Counter()
+    for lost in tallies:
+        total.update(lost)
+    return {k: round(s, 2) for k, s in total.most_common()}

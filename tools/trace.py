@@ -74,10 +74,7 @@ def load_run(run_dir: Path, agent: str, scenario: str | None, ns: str):
     """(brain config, start event, the agent's senses, states by sender, recorded commands)."""
     from world_sim.scenario import ScenarioError, agent_config, load_scenario
 
-    log_path = run_dir / "fleet.mcap"
-    if not log_path.exists():
-        raise TraceError(f"{log_path}: no log (was the run recorded? `agv-fleet run` records "
-                         f"unless --no-record)")
+    log_path = _log_path(run_dir)
     keys = Keys(ns)
     start, senses, cmds = None, [], {}
     states: dict[str, list[dict]] = defaultdict(list)
@@ -91,7 +88,7 @@ def load_run(run_dir: Path, agent: str, scenario: str | None, ns: str):
         elif m.msg_type == "state" and not msg.get("hello"):
             states[msg["id"]].append(msg)
     if start is None:
-        raise TraceError(f"{log_path}: no start event in the log (namespace {ns!r}? pass --ns)")
+        raise _no_start(log_path, ns)
     info = start.get("agents_info", {})
     if agent not in info:
         raise TraceError(f"no AGV {agent!r} in this run (AGVs: {', '.join(sorted(info))})")
@@ -286,20 +283,29 @@ def _check_line(check: dict) -> str:
             f"{check['commands']} exact; {hint})")
 
 
-def agents_of(run_dir: Path, ns: str) -> list[str]:
-    """The AGVs of a recorded run, from its start event."""
+def _log_path(run_dir: Path) -> Path:
     log_path = run_dir / "fleet.mcap"
     if not log_path.exists():
         raise TraceError(f"{log_path}: no log (was the run recorded? `agv-fleet run` records "
                          f"unless --no-record)")
+    return log_path
+
+
+def _no_start(log_path: Path, ns: str) -> TraceError:
+    return TraceError(f"{log_path}: no start event in the log (namespace {ns!r}? pass --ns)")
+
+
+def agents_of(run_dir: Path, ns: str) -> list[str]:
+    """The AGVs of a recorded run, from its start event."""
+    log_path = _log_path(run_dir)
     for m, msg in McapLog(log_path).decoded():
         if m.msg_type == "events" and msg.get("kind") == "start":
             return sorted((msg.get("detail") or {}).get("agents_info", {}))
-    raise TraceError(f"{log_path}: no start event in the log (namespace {ns!r}? pass --ns)")
+    raise _no_start(log_path, ns)
 
 
-def _trace_one(args, agent: str, printing: bool):
-    """Trace one AGV: print its cycles (when `printing`), and return (the cycles kept for
+def _trace_one(args, agent: str):
+    """Trace one AGV: print its cycles (unless --causes), and return (the cycles kept for
     --causes, its config, the reproduction check)."""
     cfg, start, senses, states, recorded = load_run(Path(args.run_dir), agent,
                                                     args.scenario, args.ns)
@@ -312,7 +318,7 @@ def _trace_one(args, agent: str, printing: bool):
             continue
         elif args.causes:
             cycles.append(r)
-        elif printing:
+        else:
             print(json.dumps(r) if args.json else _line(r), flush=True)
     check = compare(produced, recorded)
     check["mode"] = start.get("mode", "lockstep")
@@ -326,15 +332,14 @@ def main(args) -> int:
         return 2
     try:
         agents = [args.agent] if args.agent else agents_of(Path(args.run_dir), args.ns)
-        fleet: dict[str, float] = {}
+        tallies = []
         for agent in agents:
-            cycles, cfg, check = _trace_one(args, agent, printing=True)
+            cycles, cfg, check = _trace_one(args, agent)
             if args.causes:
                 v_max = float(cfg["agent"]["robot"]["v_max"])
                 lost = slow_causes.tally(cycles, v_max,
                                          1.0 / float(cfg["world"]["control_hz"]))
-                for why, sec in lost.items():
-                    fleet[why] = fleet.get(why, 0.0) + sec
+                tallies.append(lost)
                 if args.json:
                     print(json.dumps({"agent": agent, "slow_s": round(sum(lost.values()), 2),
                                       "causes": lost, "check": check}), flush=True)
@@ -350,6 +355,5 @@ def main(args) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if args.causes and len(agents) > 1 and not args.json:
-        total = dict(sorted(fleet.items(), key=lambda kv: -kv[1]))
-        print(_causes_line("fleet", {k: round(v, 2) for k, v in total.items()}, v_max))
+        print(_causes_line("fleet", slow_causes.combined(tallies), v_max))
     return 0
