@@ -17,6 +17,9 @@ holds:
   the map (eq 11)       most samples cannot brake short of the map at their speed
   traded for <critic>   the critic that pulled it to a slower sample than the heading
                         term's pick weighed most in that choice
+  turning towards the aim  a faster sample was admissible, but the heading term's pick was
+                        as slow: a slower sample turns more within the distance heading
+                        judges, so near its aim, or facing off it, the AGV creeps round
   speeding up           none of these: the dynamic window (eq 10) still limits the speed
 """
 from __future__ import annotations
@@ -50,6 +53,9 @@ def cause(rec: dict) -> str:
         others = {k: d for k, d in p["terms"].items() if k != p["against"] and d > 0}
         if others:
             return "traded for " + max(others, key=others.get)
+    fastest = rec.get("v_fast")
+    if fastest is not None and abs(rec["v"]) < fastest - SLOWER:
+        return "turning towards the aim"
     return "speeding up"
 
 

@@ -177,16 +177,20 @@ def trace(cfg: dict, senses: list[dict], states: dict[str, list[dict]], t_from: 
 
 def cycle_fields(brain: AgentBrain, out, t: float) -> dict:
     """What a cycle's cause of lost speed is read from (tools/slow_causes.py): the mode, the
-    command, whether it planned, the samples admissible and cut, the pull, near the goal."""
+    command, whether it planned, the samples admissible and cut, the pull, near the goal, and
+    the fastest admissible sample's speed (when the plan kept its choice)."""
     plan, pose = out.plan, out.state["pose"]
     near = getattr(getattr(brain.planner, "p", None), "approach_radius", 0.0)
-    return {"t": round(t, 2), "mode": out.state["mode"], "v": round(out.v, 3),
-            "planned": "plan_ms" in out.state,
-            "admissible": [plan.n_admissible, plan.n_samples],
-            "cut": {k: n for k, n in plan.rejected.items() if n},
-            "near_goal": bool(math.hypot(brain.goal[0] - pose[0],
-                                         brain.goal[1] - pose[1]) < near),
-            "pull": pull(plan)}
+    rec = {"t": round(t, 2), "mode": out.state["mode"], "v": round(out.v, 3),
+           "planned": "plan_ms" in out.state,
+           "admissible": [plan.n_admissible, plan.n_samples],
+           "cut": {k: n for k, n in plan.rejected.items() if n},
+           "near_goal": bool(math.hypot(brain.goal[0] - pose[0],
+                                        brain.goal[1] - pose[1]) < near),
+           "pull": pull(plan)}
+    if plan.choice is not None and plan.samples is not None and plan.choice.admissible.any():
+        rec["v_fast"] = round(float(np.abs(plan.samples[plan.choice.admissible, 0]).max()), 3)
+    return rec
 
 
 def pull(plan, against: str = "heading", floor: float = 0.005) -> dict | None:

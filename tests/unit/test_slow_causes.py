@@ -4,9 +4,12 @@ from agv_tools.slow_causes import cause, tally
 
 
 def rec(t=0.0, v=0.0, mode="driving", admissible=(420, 420), cut=None, pull=None,
-        near_goal=False, planned=True):
-    return {"t": t, "v": v, "mode": mode, "admissible": list(admissible), "cut": cut or {},
-            "pull": pull, "near_goal": near_goal, "planned": planned}
+        near_goal=False, planned=True, v_fast=None):
+    r = {"t": t, "v": v, "mode": mode, "admissible": list(admissible), "cut": cut or {},
+         "pull": pull, "near_goal": near_goal, "planned": planned}
+    if v_fast is not None:
+        r["v_fast"] = v_fast
+    return r
 
 
 def pull_of(by="scores", same=False, against_v=0.8, **terms):
@@ -29,6 +32,10 @@ def pull_of(by="scores", same=False, against_v=0.8, **terms):
     # the heading's pick was no faster: the critics did not cost the speed
     (rec(v=0.5, pull=pull_of(against_v=0.52, gap=0.3, heading=-0.2)), "speeding up"),
     (rec(v=0.5, pull=pull_of(same=True, against_v=0.5)), "speeding up"),
+    (rec(v=0.5, pull=pull_of(same=True, against_v=0.5), v_fast=0.52), "speeding up"),
+    # creeping at 1 cm/s with 0.2 m/s admissible: the heading's own pick was a slow turn
+    (rec(v=0.012, pull=pull_of(against_v=0.03, dist=0.9, heading=-0.1), v_fast=0.2),
+     "turning towards the aim"),
 ])
 def test_each_cycle_gets_the_first_cause_that_holds(r, why):
     assert cause(r) == why
