@@ -17,9 +17,9 @@ holds:
   the map (eq 11)       most samples cannot brake short of the map at their speed
   traded for <critic>   the critic that pulled it to a slower sample than the heading
                         term's pick weighed most in that choice
-  turning towards the aim  a faster sample was admissible, but the heading term's pick was
-                        as slow: a slower sample turns more within the distance heading
-                        judges, so near its aim, or facing off it, the AGV creeps round
+  turning towards the aim  a faster sample was admissible, but the heading term's own pick
+                        was as slow (a turn towards its path), so no critic traded the
+                        speed: beside a wall the AGV creeps, and only vel asks for speed
   speeding up           none of these: the dynamic window (eq 10) still limits the speed
 """
 from __future__ import annotations
