@@ -123,8 +123,14 @@ def test_in_process_causes_split_each_agvs_slow_time():
     # a one-lane stand-off: the lower AGV's lost time is the rules', and the causes of every
     # AGV add up to its slow_s (the command leads the actual speed by a cycle)
     sc = crossing("aisle-1", 0)
-    s = InProcessFleet(sc, causes=True).run()
+    fleet = InProcessFleet(sc, causes=True)
+    s = fleet.run()
     assert s["success"]
+    # each cycle that kept its choice says how fast it could have gone (at most v_max), and
+    # in a stand-off some cycles drive slower than they could
+    planned = [r for c in fleet.cycles.values() for r in c if "v_fast" in r]
+    assert planned and all(0.0 <= r["v_fast"] <= 0.8 + 1e-9 for r in planned)
+    assert any(r["v_fast"] > abs(r["v"]) + 0.05 for r in planned)
     for i, a in s["agents"].items():
         assert sum(a["slow_causes"].values()) == pytest.approx(a["slow_s"], abs=0.5), i
     low = min(sc.agents, key=lambda a: a.priority).id
