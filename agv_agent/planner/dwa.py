@@ -180,9 +180,18 @@ class DwaPlanner:
         counted as arrived (warehouse-16 seed 5, camera maps, open-floor critics on)."""
         d = goal_distance(ctx)
         tol = self.robot.goal_tolerance
-        if d <= 0.5 * tol or (d <= tol - self.p.safety_margin_min and abs(ctx.v) < 0.05):
+        inner = tol - self.p.safety_margin_min
+        if d <= 0.5 * tol or (d <= inner and self.stop_distance(ctx) <= inner):
             self.arrived = True
         return self.arrived
+
+    def stop_distance(self, ctx: plan_types.PlanContext) -> float:
+        """How far from the goal the AGV comes to rest if it brakes now (straight on at the
+        braking rate)."""
+        run = ctx.v * abs(ctx.v) / (2.0 * self.robot.brake_v)
+        x = ctx.pose[0] + run * math.cos(ctx.pose[2])
+        y = ctx.pose[1] + run * math.sin(ctx.pose[2])
+        return math.hypot(ctx.goal[0] - x, ctx.goal[1] - y)
 
     def approach_cap(self, ctx: plan_types.PlanContext, goal) -> float:
         """Speed cap that makes the AGV arrive instead of orbiting: v <= sqrt(2 a d), braking
@@ -282,7 +291,7 @@ class DwaPlanner:
     def drive(self, ctx: plan_types.PlanContext, goal, v_cap: float, mode: str) -> plan_types.Plan:
         """Plan towards `goal` (may be a temporary one) with the speed cap; handles stalls."""
         if goal is not ctx.goal:
-            ctx = dataclasses.replace(ctx, goal=np.asarray(goal, dtype=float))
+            ctx = dataclasses.replace(ctx, goal=np.asarray(goal, dtype=float), goal_final=False)
         cap = min(v_cap, self.approach_cap(ctx, goal))
         relaxed = ctx.t < self.recover_until
         aim = None

@@ -54,6 +54,8 @@ class PlanContext:
     comm_range: float = 6.0                   # r_c [m]
     sense_range: float = 2.5                  # r_s [m] (the camera range)
     want_scores: bool = False                 # fill Plan.scores (for the `plan` topic)
+    goal_final: bool = True                   # goal is where it stops for good (not a spot
+                                              #   it makes way to)
 
     @property
     def precedence(self) -> tuple[int, str]:

@@ -922,6 +922,42 @@ def test_stopped_short_of_the_goal_counts_as_arrived_only_within_the_belief_erro
     assert planner.at_goal(ctx_at((5.0, 0.0, 0.0), goal=(0.0, 0.0)))   # arrival is final
 
 
+def test_a_moving_agv_counts_as_arrived_where_its_brakes_stop_it_within_the_tolerance():
+    """Driving through the goal disc 8-12 cm off the goal, an AGV never counted (it needed
+    7.5 cm, or to stand still); it swung round and turned back on the spot for 3 s. It counts
+    when braking now stops it within the tolerance less the belief error; not when the stop
+    lands beyond."""
+    tol, err = ROBOT.goal_tolerance, PlannerParams().safety_margin_min
+    inner = tol - err
+    behind = ctx_at((-0.1, 0.0, 0.0), v=0.3, goal=(0.0, 0.0))      # stops 5.5 cm short
+    assert 0.5 * tol < 0.1 < inner
+    assert make_planner("improved").at_goal(behind)
+    beyond = ctx_at((0.1, 0.0, 0.0), v=0.3, goal=(0.0, 0.0))       # stops 14.5 cm past
+    assert 0.1 + 0.3 ** 2 / (2 * ROBOT.brake_v) > inner
+    assert not make_planner("improved").at_goal(beyond)
+
+
+def test_heading_judges_a_run_no_further_than_the_goal():
+    """With the goal nearer than the judging distance, a run past it looked back at it and
+    scored as facing away, and a sample that curled away from the goal beat the straight one.
+    Judged short of the goal, the straight run beats the curl away, and the gentle turn onto
+    the goal scores best. A spot it only makes way to keeps the full distance."""
+    from agv_agent.planner.critics import HeadingCritic
+    p = PlannerParams()
+    crit = HeadingCritic(1.0, ROBOT, distance=p.turn_distance)
+    v = np.full(4, 0.5)
+    w = np.array([0.0, 0.6, -0.6, -0.3])               # straight, away, sharp and gentle onto it
+    steps = DwaCore(p, ROBOT, []).turn_steps(v, 0.1)
+    start = np.array([0.0, 0.1, 0.0])                  # 10 cm left of its line to the goal
+    cand = Candidates(v, w, rollout(start, v, w, 0.1, 30, steps), 0.1, turn_steps=steps)
+    ctx = ctx_at(tuple(start), v=0.5, goal=(0.6, 0.0))
+    straight, away, sharp, gentle = crit.score(ctx, cand)
+    assert straight > away and straight > sharp
+    assert gentle == pytest.approx(math.pi)
+    straight, away, sharp, gentle = crit.score(dataclasses.replace(ctx, goal_final=False), cand)
+    assert away > straight                             # judged a metre on, past the goal
+
+
 # ---------------------------------------------------------------- open floor: gap, hide weight
 def plan_of(obstacles):
     """A floor plan: a field that states its error, as the prior map's does."""
