@@ -83,17 +83,17 @@ bench: $(STAMP)
 RESULT_RUNS := runs/results
 RESULT_NAMES := paper crossings crossings-heldout crossings-heldout-causes crossings-heldout-single crossings-camera warehouse-16 warehouse-32 random dropout tracker
 results: $(STAMP)
-	$(BIN)/agv-fleet eval paper --planners baseline,improved,orca --in-process --out $(RESULT_RUNS)/paper
-	$(BIN)/agv-fleet eval crossings --n 6 --planners improved,orca --map prior --in-process --out $(RESULT_RUNS)/crossings
-	$(BIN)/agv-fleet eval crossings --seed 5 --n 10 --cases swap,cross,corridor,doorway,pillars --planners improved,orca --map prior --in-process --out $(RESULT_RUNS)/crossings-heldout
-	$(BIN)/agv-fleet eval crossings --seed 5 --n 10 --cases swap,cross,corridor,doorway,pillars --planners improved --map prior --in-process --causes --out $(RESULT_RUNS)/crossings-heldout-causes
-	$(BIN)/agv-fleet eval crossings --seed 5 --n 10 --cases door-1,aisle-1 --planners improved --map prior --in-process --out $(RESULT_RUNS)/crossings-heldout-single
-	$(BIN)/agv-fleet eval crossings --n 6 --cases swap,cross,corridor,doorway,pillars --planners improved --map camera --in-process --out $(RESULT_RUNS)/crossings-camera
-	$(BIN)/agv-fleet eval warehouse --agents 16 --n 8 --in-process --out $(RESULT_RUNS)/warehouse-16
-	$(BIN)/agv-fleet eval warehouse --agents 32 --n 4 --in-process --out $(RESULT_RUNS)/warehouse-32
-	$(BIN)/agv-fleet eval random --in-process --out $(RESULT_RUNS)/random
-	$(BIN)/agv-fleet eval dropout --in-process --out $(RESULT_RUNS)/dropout
-	$(BIN)/agv-fleet eval tracker --in-process --out $(RESULT_RUNS)/tracker
+	$(BIN)/agv-fleet eval paper --seeds 0-1 --planners baseline,improved,orca --in-process --jobs 2 --out $(RESULT_RUNS)/paper
+	$(BIN)/agv-fleet eval crossings --n 6 --planners improved,orca --map prior --in-process --jobs 2 --out $(RESULT_RUNS)/crossings
+	$(BIN)/agv-fleet eval crossings --seed 5 --n 10 --cases swap,cross,corridor,doorway,pillars --planners improved,orca --map prior --in-process --jobs 2 --out $(RESULT_RUNS)/crossings-heldout
+	$(BIN)/agv-fleet eval crossings --seed 5 --n 10 --cases swap,cross,corridor,doorway,pillars --planners improved --map prior --in-process --causes --jobs 2 --out $(RESULT_RUNS)/crossings-heldout-causes
+	$(BIN)/agv-fleet eval crossings --seed 5 --n 10 --cases door-1,aisle-1 --planners improved --map prior --in-process --jobs 2 --out $(RESULT_RUNS)/crossings-heldout-single
+	$(BIN)/agv-fleet eval crossings --n 6 --cases swap,cross,corridor,doorway,pillars --planners improved --map camera --in-process --jobs 2 --out $(RESULT_RUNS)/crossings-camera
+	$(BIN)/agv-fleet eval warehouse --agents 16 --n 8 --in-process --jobs 2 --planners improved --out $(RESULT_RUNS)/warehouse-16
+	$(BIN)/agv-fleet eval warehouse --agents 32 --n 4 --in-process --jobs 2 --planners improved --out $(RESULT_RUNS)/warehouse-32
+	$(BIN)/agv-fleet eval random --n 10 --planners improved --in-process --jobs 2 --out $(RESULT_RUNS)/random
+	$(BIN)/agv-fleet eval dropout --n 3 --planners improved --in-process --jobs 2 --out $(RESULT_RUNS)/dropout
+	$(BIN)/agv-fleet eval tracker --seeds 0-1 --planners improved --in-process --jobs 2 --out $(RESULT_RUNS)/tracker
 	mkdir -p docs/results
 	for name in $(RESULT_NAMES); do cp $(RESULT_RUNS)/$$name/eval_*.json docs/results/$$name.json; done
 	$(BIN)/agv-fleet bench planner --kind baseline > docs/results/bench-planner-baseline.json
