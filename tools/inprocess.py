@@ -111,5 +111,5 @@ class InProcessFleet:
             for i, cycles in self.cycles.items():
                 brain = self.brains[i]
                 summary["agents"][i]["slow_causes"] = slow_causes.tally(
-                    cycles, brain.robot.v_max, brain.dt)
+                    cycles, brain.robot.v_max, brain.dt, summary["agents"][i]["time_s"])
         return summary

@@ -59,12 +59,15 @@ def cause(rec: dict) -> str:
     return "speeding up"
 
 
-def tally(records, v_max: float, dt: float) -> dict[str, float]:
+def tally(records, v_max: float, dt: float, until: float | None = None) -> dict[str, float]:
     """Seconds below full speed per cause over the cycles before the AGV arrives for good,
-    largest first. `records` are trace records of every cycle (each planned or not; a
-    cycle that only tracked the last plan takes the cause of the last planned one)."""
+    largest first: by its own mode, and before `until` (the world's arrival time, which the
+    run's time counts to) when given. An AGV that drove through the goal disc counted as
+    arrived there, and its turns back onto the goal point cost the run nothing. `records` are
+    trace records of every cycle (each planned or not; a cycle that only tracked the last
+    plan takes the cause of the last planned one)."""
     lost: Counter = Counter()
-    rows = [r for r in records if "t" in r]
+    rows = [r for r in records if "t" in r and (until is None or r["t"] < until - 1e-9)]
     last_drive = max((i for i, r in enumerate(rows) if r["mode"] != "arrived"), default=-1)
     why = "speeding up"
     for r in rows[:last_drive + 1]:

@@ -299,6 +299,16 @@ def _no_start(log_path: Path, ns: str) -> TraceError:
     return TraceError(f"{log_path}: no start event in the log (namespace {ns!r}? pass --ns)")
 
 
+def arrival_time(run_dir: Path, agent: str) -> float | None:
+    """When the world counted the AGV arrived, from the run's summary.json (None without the
+    file or an arrival): the causes are summed up to it, as the run's time is."""
+    try:
+        time_s = json.loads((run_dir / "summary.json").read_text())["agents"][agent]["time_s"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return float(time_s) if isinstance(time_s, (int, float)) else None
+
+
 def agents_of(run_dir: Path, ns: str) -> list[str]:
     """The AGVs of a recorded run, from its start event."""
     log_path = _log_path(run_dir)
@@ -342,7 +352,8 @@ def main(args) -> int:
             if args.causes:
                 v_max = float(cfg["agent"]["robot"]["v_max"])
                 lost = slow_causes.tally(cycles, v_max,
-                                         1.0 / float(cfg["world"]["control_hz"]))
+                                         1.0 / float(cfg["world"]["control_hz"]),
+                                         arrival_time(Path(args.run_dir), agent))
                 tallies.append(lost)
                 if args.json:
                     print(json.dumps({"agent": agent, "slow_s": round(sum(lost.values()), 2),

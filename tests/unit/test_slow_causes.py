@@ -1,4 +1,6 @@
 """`agv-fleet trace --causes`: one cause per cycle for the time below full speed, summed."""
+import json
+
 import pytest
 from agv_tools.slow_causes import cause, tally
 
@@ -54,3 +56,17 @@ def test_tally_sums_the_lost_seconds_until_the_agv_arrives_for_good():
     assert lost == {"speeding up": pytest.approx(0.15), "turning on the spot": 0.1,
                     "rules: retreating": 0.1}
     assert list(lost)[0] == "speeding up"                    # largest first
+    # the world counted it arrived at 0.3 s (it drove through the goal disc): the run's
+    # time ends there, and so does the tally
+    assert tally(rows, v_max=0.8, dt=0.1, until=0.3) == {
+        "speeding up": pytest.approx(0.05), "turning on the spot": 0.1}
+
+
+def test_trace_sums_the_causes_to_the_worlds_arrival_from_the_summary(tmp_path):
+    from agv_tools.trace import arrival_time
+    assert arrival_time(tmp_path, "agv1") is None                  # no summary.json
+    (tmp_path / "summary.json").write_text(json.dumps(
+        {"agents": {"agv1": {"time_s": 12.3}, "agv2": {"time_s": None}}}))
+    assert arrival_time(tmp_path, "agv1") == 12.3
+    assert arrival_time(tmp_path, "agv2") is None                  # never arrived
+    assert arrival_time(tmp_path, "agv3") is None
