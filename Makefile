@@ -79,7 +79,7 @@ bench: $(STAMP)
 # with the world's core and the brains in one process where the suite allows it: the same
 # summaries), keep each eval's JSON in docs/results/NAME.json, render the tables, and write
 # the generated docs; then the benchmarks, on a machine doing nothing else. Commit docs/
-# afterwards. Takes hours on 2 cores.
+# afterwards. The evaluations take about an hour on 2 cores, the benchmarks some minutes more.
 RESULT_RUNS := runs/results
 RESULT_NAMES := paper crossings crossings-heldout crossings-heldout-causes crossings-heldout-single crossings-camera warehouse-16 warehouse-32 random dropout tracker
 results: $(STAMP)
