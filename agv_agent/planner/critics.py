@@ -8,7 +8,6 @@ is) and sums; a critic never sees the other critics.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -168,8 +167,7 @@ class HeadingCritic(Critic):
             # faced away: samples that curled past the goal won, and an AGV 5 cm off its line
             # swung round the goal and turned back on the spot. Not for a spot it makes way
             # to: reaching that one exactly only made it wait there
-            near = math.hypot(float(ctx.goal[0] - ctx.pose[0]), float(ctx.goal[1] - ctx.pose[1]))
-            distance = min(distance, max(near - self.capture, self.capture))
+            distance = min(distance, max(ctx.goal_distance - self.capture, self.capture))
         idx = np.arange(len(cand.v))
         speed = np.maximum(np.abs(cand.v) * cand.dt, 1e-9)        # travel per period
         k = np.minimum(np.ceil(distance / speed), cand.turn_steps).astype(int) - 1

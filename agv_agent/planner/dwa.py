@@ -178,7 +178,7 @@ class DwaPlanner:
         coasting make of the last centimetres. Stopped 13.9 cm from its goal by its belief
         and 15.2 cm by the world's, an AGV stood arrived for 100 s that the world never
         counted as arrived (warehouse-16 seed 5, camera maps, open-floor critics on)."""
-        d = goal_distance(ctx)
+        d = ctx.goal_distance
         tol = self.robot.goal_tolerance
         inner = tol - self.p.safety_margin_min
         if d <= 0.5 * tol or (d <= inner and self.stop_distance(ctx) <= inner):
@@ -255,7 +255,7 @@ class DwaPlanner:
         # only the way up to the goal need be free: an AGV 16 cm short of a goal beside a
         # parked one never turned to face it, since 60 cm on ran into the parked one, and
         # it stood there to the end (crossings doorway-4-0)
-        length = min(0.6, max(0.15, goal_distance(ctx)))
+        length = min(0.6, max(0.15, ctx.goal_distance))
         if err is None or not self.way_free(ctx, ctx.pose[2] + err, length):
             self.turning = False
             return None
@@ -417,10 +417,6 @@ def standing_discs(ctx: plan_types.PlanContext,
     return discs(nb for nb in ctx.neighbours if nb.mode in passive or (
         abs(nb.v) < standing_speed and math.hypot(nb.pose[0] - ctx.pose[0],
                                                   nb.pose[1] - ctx.pose[1]) <= ctx.sense_range))
-
-
-def goal_distance(ctx: plan_types.PlanContext) -> float:
-    return math.hypot(ctx.goal[0] - ctx.pose[0], ctx.goal[1] - ctx.pose[1])
 
 
 def make_planner(kind: str, params: PlannerParams | None = None,

@@ -29,7 +29,7 @@ import zlib
 import numpy as np
 
 from agv_agent.planner import types as plan_types
-from agv_agent.planner.dwa import goal_distance, heard_recently
+from agv_agent.planner.dwa import heard_recently
 from agv_agent.planner.holonomic import track
 from agv_agent.planner.navigation import NavigationFunction
 from agv_agent.planner.params import PlannerParams
@@ -123,7 +123,7 @@ class OrcaPlanner:
         n = float(np.hypot(*d))
         if n < 1e-9:
             return np.zeros(2)
-        speed = min(self.robot.v_max, math.sqrt(2.0 * self.p.goal_decel * goal_distance(ctx)))
+        speed = min(self.robot.v_max, math.sqrt(2.0 * self.p.goal_decel * ctx.goal_distance))
         return d / n * speed
 
     def stop_plan(self, ctx: plan_types.PlanContext, mode: str) -> plan_types.Plan:
@@ -134,7 +134,7 @@ class OrcaPlanner:
     def at_goal(self, ctx: plan_types.PlanContext) -> bool:
         """Arrival as the DWAs have it, and final: within half the goal tolerance, or stopped
         within all of it."""
-        d, tol = goal_distance(ctx), self.robot.goal_tolerance
+        d, tol = ctx.goal_distance, self.robot.goal_tolerance
         if d <= 0.5 * tol or (d <= tol and abs(ctx.v) < 0.05):
             self.arrived = True
         return self.arrived

@@ -1,6 +1,7 @@
 """The planner's inputs and outputs: small dataclasses, so a critic test is three lines."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -56,6 +57,11 @@ class PlanContext:
     want_scores: bool = False                 # fill Plan.scores (for the `plan` topic)
     goal_final: bool = True                   # goal is where it stops for good (not a spot
                                               #   it makes way to)
+
+    @property
+    def goal_distance(self) -> float:
+        """Straight-line distance from the pose to the goal [m]."""
+        return math.hypot(self.goal[0] - self.pose[0], self.goal[1] - self.pose[1])
 
     @property
     def precedence(self) -> tuple[int, str]:
