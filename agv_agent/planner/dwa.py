@@ -177,13 +177,27 @@ class DwaPlanner:
         belief's error bound, `safety_margin_min`); then it stays, whatever odometry or
         coasting make of the last centimetres. Stopped 13.9 cm from its goal by its belief
         and 15.2 cm by the world's, an AGV stood arrived for 100 s that the world never
-        counted as arrived (warehouse-16 seed 5, camera maps, open-floor critics on)."""
+        counted as arrived (warehouse-16 seed 5, camera maps, open-floor critics on).
+
+        An AGV that has driven through that inner disc and has the goal behind it counts as
+        arrived too when it stops within the tolerance: otherwise it turns round on the spot to
+        come back for the last 10 cm (random-8-8, a goal beside a wall)."""
         d = ctx.goal_distance
         tol = self.robot.goal_tolerance
         inner = tol - self.p.safety_margin_min
-        if d <= 0.5 * tol or (d <= inner and self.stop_distance(ctx) <= inner):
+        if d <= 0.5 * tol:
             self.arrived = True
+        elif d <= inner:
+            stop = self.stop_distance(ctx)
+            if stop <= inner or (stop <= tol and self.goal_behind(ctx)):
+                self.arrived = True
         return self.arrived
+
+    @staticmethod
+    def goal_behind(ctx: plan_types.PlanContext) -> bool:
+        """Whether the goal point lies behind the AGV's heading."""
+        bearing = math.atan2(ctx.goal[1] - ctx.pose[1], ctx.goal[0] - ctx.pose[0])
+        return math.cos(wrap_angle(bearing - ctx.pose[2])) < 0.0
 
     def stop_distance(self, ctx: plan_types.PlanContext) -> float:
         """How far from the goal the AGV comes to rest if it brakes now (straight on at the

@@ -932,9 +932,26 @@ def test_a_moving_agv_counts_as_arrived_where_its_brakes_stop_it_within_the_tole
     behind = ctx_at((-0.1, 0.0, 0.0), v=0.3, goal=(0.0, 0.0))      # stops 5.5 cm short
     assert 0.5 * tol < 0.1 < inner
     assert make_planner("improved").at_goal(behind)
-    beyond = ctx_at((0.1, 0.0, 0.0), v=0.3, goal=(0.0, 0.0))       # stops 14.5 cm past
-    assert 0.1 + 0.3 ** 2 / (2 * ROBOT.brake_v) > inner
-    assert not make_planner("improved").at_goal(beyond)
+    fast = ctx_at((-0.1, 0.0, 0.0), v=0.8, goal=(0.0, 0.0))        # stops 22 cm past
+    assert -0.1 + 0.8 ** 2 / (2 * ROBOT.brake_v) > tol
+    assert not make_planner("improved").at_goal(fast)
+
+
+def test_an_agv_that_drove_through_the_goal_disc_counts_when_it_stops_within_the_tolerance():
+    """Driving 10 cm past its goal point (beside a wall the distance critic pulls it off the
+    line), an AGV turned round on the spot to come back for the last centimetres, seconds after
+    the world had counted it. With the goal behind it and its braking point within the
+    tolerance it has arrived; driving on too fast, or still short of the goal, it has not."""
+    tol, err = ROBOT.goal_tolerance, PlannerParams().safety_margin_min
+    inner = tol - err
+    passed = ctx_at((0.1, 0.0, 0.0), v=0.27, goal=(0.0, 0.0))      # stops 13.6 cm past
+    assert inner < 0.1 + 0.27 ** 2 / (2 * ROBOT.brake_v) <= tol
+    assert make_planner("improved").at_goal(passed)
+    too_fast = ctx_at((0.1, 0.0, 0.0), v=0.5, goal=(0.0, 0.0))     # stops 22.5 cm past
+    assert not make_planner("improved").at_goal(too_fast)
+    ahead = ctx_at((-0.1, 0.0, 0.0), v=0.68, goal=(0.0, 0.0))      # goal ahead, stops 13.1 cm past
+    assert inner < -0.1 + 0.68 ** 2 / (2 * ROBOT.brake_v) <= tol
+    assert not make_planner("improved").at_goal(ahead)
 
 
 def test_heading_judges_a_run_no_further_than_the_goal():
