@@ -19,7 +19,7 @@ class RobotParams:
     wheel_radius: float = 0.05       # r in eq 2 [m]
     wheel_base: float = 0.3          # L in eq 4-6 [m]
     ticks_per_rev: int = 4096        # encoder pulses per wheel revolution (incl. gear ratio)
-    v_min: float = 0.0               # eq 9 [m/s]; 0: the paper's AGVs do not reverse
+    v_min: float = 0.0               # eq 9 [m/s]; 0: no reversing (the DWA planners refuse < 0)
     v_max: float = 0.8               # eq 9 [m/s]
     w_max: float = 1.5               # |omega| limit [rad/s]
     acc_v: float = 1.0               # v' in eq 10 [m/s^2]

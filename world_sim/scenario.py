@@ -20,7 +20,7 @@ from typing import Any
 from agv_agent.kinds import DEFAULT_KINDS, MAP_KINDS, TRACKER_KINDS
 from agv_agent.obstacles import Bounds, Box, Cylinder, obstacle_table
 from agv_agent.params import ParamError, from_table, to_table
-from agv_agent.planner.registry import PlannerConfigError, check_planner
+from agv_agent.planner.registry import PlannerConfigError, check_planner, check_robot
 from agv_agent.protocol import FAULT_KINDS, valid_agent_id
 from agv_agent.robot import RobotParams
 
@@ -118,6 +118,11 @@ class Scenario:
                     where = "--planner" if exc.key == "kind" else \
                         f"{self.source}: {a.id}: planner.{exc.key} (with --planner {k['planner']})"
                     raise ScenarioError(f"{where}: {exc.message}") from None
+                try:
+                    check_robot(k["planner"], a.robot)
+                except PlannerConfigError as exc:
+                    raise ScenarioError(f"{self.source}: {a.id}: robot.{exc.key} (with "
+                                        f"--planner {k['planner']}): {exc.message}") from None
             agents.append(dataclasses.replace(a, kinds=k))
         return dataclasses.replace(
             self, seed=self.seed if seed is None else seed,
@@ -234,6 +239,11 @@ def _agent(source, path, t, robot_base: dict, defaults: dict):
         sections[name] = params
         if name in SECTION_KINDS:
             kinds[name] = kind
+    try:
+        check_robot(kinds["planner"], robot)
+    except PlannerConfigError as exc:
+        where = f"{path}.{exc.key}" if exc.key in t else f"robot.{exc.key}"
+        raise _err(source, where, exc.message) from None
     return AgentSpec(agent_id, start, goal, priority, robot, kinds, sections)
 
 

@@ -155,6 +155,10 @@ class DwaCore:
 class DwaPlanner:
     """Stateful planner: arrival, goal approach, braking and recovery around a DwaCore."""
 
+    # heading, turning on the spot and the rules' retreats all assume forward driving: let
+    # reverse, an AGV backed into a wall in a one-lane aisle (crossings aisle-1)
+    reverses = False
+
     def __init__(self, params: PlannerParams, robot: RobotParams, critics: list[Critic]):
         self.p = params
         self.robot = robot

@@ -6,7 +6,8 @@ A planner is a class built as `cls(params, robot, floor)`: `params` the [planner
 the agent was configured with, and which map it plans on). Once per control cycle the agent
 calls `plan(ctx: PlanContext) -> Plan`; the planner keeps `params` as `self.p`. A class may
 declare `critic_names` (the critics its [planner] `critics` and `weights` keys may name; none
-by default) and `default_critics`. Entries are "module:Class" strings, imported only when a
+by default), `default_critics`, and `reverses = False` when it plans forward driving only (a
+robot with v_min < 0 is then refused). Entries are "module:Class" strings, imported only when a
 planner of that kind is built or checked, so reading a scenario imports no planner.
 """
 from __future__ import annotations
@@ -110,6 +111,14 @@ def check_planner(kind: str, params) -> type:
                 f"weights.{name}", f"no critic {name!r} with a score in this {kind} planner "
                                    f"(choices: {', '.join(choices) or 'none'})")
     return cls
+
+
+def check_robot(kind: str, robot) -> None:
+    """Refuse a robot the planner cannot drive: reversing (v_min < 0) for a planner that
+    declares `reverses = False`. Raises PlannerConfigError naming the robot key."""
+    if robot.v_min < 0.0 and not getattr(planner_class(kind), "reverses", True):
+        raise PlannerConfigError("v_min", f"the {kind} planner drives forward only; set v_min "
+                                          f"= 0 (given {robot.v_min})")
 
 
 def make(kind: str, params, robot, floor: FloorPlan | None = None):

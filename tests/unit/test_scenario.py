@@ -1,5 +1,6 @@
 """Scenario loading: built-ins are valid; every bad input names the file and the key path."""
 import math
+import re
 
 import pytest
 
@@ -241,3 +242,22 @@ def test_a_run_folder_keeps_the_scenario_it_ran_and_not_an_earlier_runs(tmp_path
     path = _materialise("pillar", None, None, out, ["planner.replan_every=2"])
     assert keep_scenario(path, out) == kept
     assert load_scenario(str(kept)).agents[0].sections["planner"].replan_every == 2
+
+
+@pytest.mark.parametrize("edit, key", [
+    ("[robot]\nv_min = -0.3\n", "robot.v_min"),
+    ("v_min = -0.3\n", "agents[0].v_min"),
+])
+def test_a_reversing_robot_is_refused_for_a_planner_that_drives_forward_only(tmp_path, edit, key):
+    """Allowed to reverse, the DWA backed an AGV into a wall in a one-lane aisle: its critics,
+    turns and retreats plan forward driving. The scenario names the key; the ORCA planner,
+    which declares no such limit, takes the robot."""
+    text = BASE + edit if edit.startswith("v_min") else BASE.replace('name = "t"\n',
+                                                                     'name = "t"\n' + edit)
+    with pytest.raises(ScenarioError, match=rf"bad.toml: {re.escape(key)}: the improved planner "
+                                            r"drives forward only"):
+        _load(tmp_path, text)
+    sc = _load(tmp_path, text.replace('name = "t"\n', 'name = "t"\n[planner]\nkind = "orca"\n'))
+    assert sc.agents[0].robot.v_min == -0.3
+    with pytest.raises(ScenarioError, match=r"a1: robot.v_min \(with --planner baseline\)"):
+        sc.with_overrides(planner="baseline")
