@@ -155,8 +155,8 @@ class DwaCore:
 class DwaPlanner:
     """Stateful planner: arrival, goal approach, braking and recovery around a DwaCore."""
 
-    # heading, turning on the spot and the rules' retreats all assume forward driving: let
-    # reverse, an AGV backed into a wall in a one-lane aisle (crossings aisle-1)
+    # braking and turning on the spot take the window's lowest speed as the braking one: let
+    # reverse, "braking" went on at -0.3 m/s and an AGV backed into a wall (crossings aisle-1)
     reverses = False
 
     def __init__(self, params: PlannerParams, robot: RobotParams, critics: list[Critic]):
