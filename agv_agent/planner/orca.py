@@ -132,8 +132,8 @@ class OrcaPlanner:
         return plan_types.Plan(v=0.0, w=0.0, trajectory=path, mode=mode, vd=vd)
 
     def at_goal(self, ctx: plan_types.PlanContext) -> bool:
-        """Arrival as the DWAs have it, and final: within half the goal tolerance, or stopped
-        within all of it."""
+        """Arrival, and final: within half the goal tolerance, or stopped within all of it (the
+        DWAs also count a braking point within the tolerance)."""
         d, tol = ctx.goal_distance, self.robot.goal_tolerance
         if d <= 0.5 * tol or (d <= tol and abs(ctx.v) < 0.05):
             self.arrived = True

@@ -249,9 +249,9 @@ def test_a_run_folder_keeps_the_scenario_it_ran_and_not_an_earlier_runs(tmp_path
     ("v_min = -0.3\n", "agents[0].v_min"),
 ])
 def test_a_reversing_robot_is_refused_for_a_planner_that_drives_forward_only(tmp_path, edit, key):
-    """Allowed to reverse, the DWA backed an AGV into a wall in a one-lane aisle: its critics,
-    turns and retreats plan forward driving. The scenario names the key; the ORCA planner,
-    which declares no such limit, takes the robot."""
+    """Allowed to reverse, the DWA backed an AGV into a wall in a one-lane aisle: its braking
+    and turning on the spot take the window's lowest speed as the braking one. The scenario
+    names the key; the ORCA planner, which declares no such limit, takes the robot."""
     text = BASE + edit if edit.startswith("v_min") else BASE.replace('name = "t"\n',
                                                                      'name = "t"\n' + edit)
     with pytest.raises(ScenarioError, match=rf"bad.toml: {re.escape(key)}: the improved planner "
