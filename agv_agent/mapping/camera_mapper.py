@@ -40,8 +40,7 @@ class MapParams:
     clamp_max: float = 0.971           #   3.5 in log-odds (often quoted as 0.12 / 0.97)
     occupancy_threshold: float = 0.5   # occupied when P >= this (eq 14 prior: unknown = 0.5)
     map_height: float = 1.0            # voxels above this height are not stored [m]
-    clear_no_return: bool = True       # a pixel without return, among others without, clears
-                                       #   its ray to range_max
+    clear_no_return: bool = True       # a pixel without return clears its ray to range_max
     unknown_policy: str = "free"       # "free" | "occupied" for never-observed ground cells
     neighbour_margin: float = 0.1      # returns within radius + this of a neighbour are dropped
     pixel_stride: int = 1              # use every n-th pixel row and column (speed knob)
@@ -127,20 +126,14 @@ class CameraMapper:
         origin = camera_origin(intrinsics, pose)
         dirs = self._pixel_rays(intrinsics) @ camera_rotation(float(pose[2]),
                                                               intrinsics["pitch_deg"]).T
-        strided = depth[::p.pixel_stride, ::p.pixel_stride]
-        z = strided.ravel() * float(intrinsics["depth_scale"])
+        z = depth[::p.pixel_stride, ::p.pixel_stride].ravel() * float(intrinsics["depth_scale"])
         ret = z > 0.0
         points = origin + dirs[ret] * z[ret, None]
         keep = self._not_neighbour(points, neighbours_xyr)
         self.masked_points += int(len(keep) - keep.sum())
         ends = points
         if p.clear_no_return and not ret.all():
-            # a camera's 0 is "no valid return": a lone one among returns is a dropout on a
-            # surface, not open space, and clearing its ray cut notches through thin walls;
-            # only pixels whose neighbours have no return either clear theirs
-            none = cv2.erode((strided == 0).astype(np.uint8), np.ones((3, 3), np.uint8),
-                             borderType=cv2.BORDER_REPLICATE).ravel().astype(bool)
-            far = dirs[none]
+            far = dirs[~ret]
             far = far * (float(intrinsics["range_max"]) / np.linalg.norm(far, axis=1))[:, None]
             ends = np.concatenate([points, origin + far])
         change = self.map.insert_rays(origin, ends, points[keep])

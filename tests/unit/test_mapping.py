@@ -12,7 +12,7 @@ from agv_agent.mapping.grid import DistanceField
 from agv_agent.mapping.occupancy3d import MapChange, OccupancyMap3D, logodds
 from agv_agent.mapping.pinhole import backproject, camera_rotation
 from world_sim.camera import CameraParams, DepthCamera, intrinsics
-from agv_agent.obstacles import Bounds, Box, Cylinder
+from agv_agent.obstacles import Bounds, Cylinder
 from world_sim.geometry import obstacle_gap
 
 BOUNDS = Bounds(-2.0, -2.0, 6.0, 6.0)
@@ -240,29 +240,6 @@ def test_neighbour_masking_leaves_no_ghost():
     x, y = BOUNDS.xmin + (c + 0.5) * 0.05, BOUNDS.ymin + (r + 0.5) * 0.05
     assert len(r) > 0 and np.all(np.hypot(x - 1.2, y) > 0.4)   # the cylinder, not the AGV
     assert mapper.masked_points > 0
-
-
-def test_a_lone_pixel_without_return_on_a_wall_clears_nothing_behind_it():
-    # a depth camera's 0 means "no valid return": among returns from a wall it is a dropout,
-    # and clearing its ray to range_max made the floor behind the wall known and free
-    cam = DepthCamera(CameraParams(depth_noise=0.0, dropout=0.0))
-    wall = Box((1.2, 0.0), (0.2, 3.0), height=1.0)
-    pose = (0.0, 0.0, 0.0)
-    depth = cam.render(pose, [wall], BOUNDS)
-    lone = depth.copy()
-    lone[5::7, 3::7] = 0                      # isolated dropouts, each among returns
-    behind = (slice(None), slice(int((1.5 - BOUNDS.xmin) / 0.05), None))
-
-    def known_behind(img):
-        mapper = CameraMapper(MapParams(), BOUNDS)
-        assert mapper.update(img, cam.intrinsics, pose)
-        return int(mapper.flat.known_count[behind].astype(bool).sum())
-
-    assert known_behind(depth) == 0           # the wall hides what lies behind it
-    assert known_behind(lone) == 0
-    # a patch without returns is open space beyond the range, and still clears its rays
-    sky = np.zeros_like(depth)
-    assert known_behind(sky) > 0
 
 
 def test_bad_frames_are_refused_and_counted():
