@@ -373,7 +373,7 @@ class ImprovedPlanner(DwaPlanner):
     kind = "improved"
     critic_names = tuple(CRITICS)
     weighted_critics = SCORED
-    default_critics = ("heading", "dist", "vel", "hide", "gap", "agv_reach")
+    default_critics = ("heading", "dist", "vel", "hide", "gap", "side", "agv_reach")
 
     def __init__(self, params: PlannerParams, robot: RobotParams, floor=None):
         super().__init__(params, robot, build_critics(

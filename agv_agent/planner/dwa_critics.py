@@ -2,11 +2,12 @@
 and `weights` keys select (as Nav2 DWB loads critics by name, each with its `<name>.scale`).
 
     [planner]
-    critics = ["heading", "dist", "vel", "hide", "gap", "agv_reach"]   # the improved planner's
-    weights = { heading = 0.5, dist = 0.2, vel = 0.1, hide = 0.2, gap = 0.2 }   # the defaults
+    critics = ["heading", "dist", "vel", "hide", "gap", "side", "agv_reach"]   # the improved's
+    weights = { heading = 0.5, dist = 0.2, vel = 0.1, hide = 0.2, gap = 0.2, side = 0.0 }
 
 `agv_reach` is a constraint (the V_d reachable regions of close neighbours): it has no score
-and takes no weight. `gap` is not the paper's (docs/planner.md); a weight of 0 turns it off.
+and takes no weight. `gap` and `side` are not the paper's (docs/planner.md); a weight of 0
+turns one off, and `side` is off unless weighted (`weights = { side = 0.1 }`).
 """
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from typing import Callable
 
 from agv_agent.planner.critics import Critic, HeadingCritic, ObstacleCritic
 from agv_agent.planner.multi_agv import (HideCritic, OpenFloorVelocity, PassingGapCritic,
-                                         ReachRegionCritic)
+                                         PassingSideCritic, ReachRegionCritic)
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,8 @@ CRITICS = {
     "gap": CriticSpec(0.2, lambda p, robot, weight, _: PassingGapCritic(
         weight, robot.radius, p.gap_cap, p.gap_horizon_s, p.open_room,
         p.open_floor_camera_map)),
+    "side": CriticSpec(0.0, lambda p, robot, weight, _: PassingSideCritic(
+        weight, robot.radius, p.side_range, p.head_on_angle_deg, p.side_room)),
     "agv_reach": CriticSpec(None, lambda p, robot, weight, _: ReachRegionCritic(
         robot, p.reach_time, p.agv_margin, p.stale_after_s, p.yield_margin, p.stale_forget_s,
         p.prioritised_regions, p.brake_share, p.least_bad_tol, p.approach_tol,

@@ -20,7 +20,7 @@ import numpy as np
 
 from agv_agent.planner.critics import (Candidates, Critic, VelocityCritic, field_lookup,
                                        is_floor_plan)
-from agv_agent.planner.priority import PASSIVE, ahead_of, lane_half_widths
+from agv_agent.planner.priority import PASSIVE, ahead_of, half_width, lane_half_widths
 from agv_agent.planner.types import STANDING_SPEED, NeighbourState, PlanContext
 from agv_agent.robot import RobotParams
 
@@ -467,3 +467,67 @@ class ReachRegionCritic(Critic):
 
     def illegal(self, ctx, cand):
         return {self.name: self.mask}
+
+
+class PassingSideCritic(Critic):
+    """side(v, w): the side on which to pass an oncoming AGV. Two AGVs coming at each other
+    each move sideways away from the other, and where neither is clearly off the other's line
+    (within `tie`) each keeps to its right: both see the same offset, so they agree on the
+    side without a word, as drivers do. hide and gap are symmetric about the line between
+    them: on a two-lane corridor's centre line two AGVs chose the same side and met nose to
+    nose, and a third one beside them left no room to step aside (crossings corridor-4-505,
+    efficiency 1.91; 1.17 with this critic).
+
+    Only where there is room to pass: the free cross-section on the line between the two, at
+    the neighbour and along our path up to it is at least both radii + `room` to a side.
+    Pushed to one side of a door wide enough for two, an AGV stood at its post. The nearest
+    oncoming AGV counts. Score: how far the sample's rollout ends to that side (S,), from 0;
+    None when no AGV is oncoming with room to pass."""
+
+    name = "side"
+
+    def __init__(self, scale: float, radius: float, range_m: float, angle_deg: float,
+                 room: float, tie: float = 0.1):
+        super().__init__(scale)
+        self.radius = radius
+        self.range = range_m
+        self.cos_angle = math.cos(math.radians(angle_deg))
+        self.room = room
+        self.tie = tie
+
+    def side(self, ctx, guide) -> float | None:
+        """+1: pass keeping right, -1: keeping left, None: nobody to pass."""
+        x, y, th = (float(a) for a in ctx.pose)
+        c, s = math.cos(th), math.sin(th)
+        want, nearest = None, math.inf
+        for nb in ctx.neighbours:
+            dx, dy = nb.pose[0] - x, nb.pose[1] - y
+            d = math.hypot(dx, dy)
+            if nb.mode in PASSIVE or not 1e-6 < d <= min(self.range, nearest):
+                continue
+            cj, sj = math.cos(nb.pose[2]), math.sin(nb.pose[2])
+            if not (c * cj + s * sj < -self.cos_angle and dx * c + dy * s > 0.0
+                    and dx * cj + dy * sj < 0.0):
+                continue                     # not coming at us
+            u = np.array([dx, dy]) / d
+            line = np.array([x, y]) + np.arange(0.0, d, 0.1)[:, None] * u
+            hw = min(float(half_width(ctx.field, line, (-u[1], u[0])).min()),
+                     float(half_width(ctx.field, np.array([nb.pose[:2]]), (-sj, cj))[0]))
+            way = None if guide is None else guide.path(ctx.pose, d)
+            if way is not None and len(way) > 1:
+                hw = min(hw, float(lane_half_widths(ctx.field, way).min()))
+            if hw < self.radius + nb.radius + self.room:
+                continue
+            nearest = d
+            right = dx * s - dy * c          # > 0: it is to our right
+            want = 1.0 if right < self.tie else -1.0
+        return want
+
+    def score(self, ctx, cand):
+        want = self.side(ctx, cand.guide)
+        if want is None:
+            return None
+        x, y, th = (float(a) for a in ctx.pose)
+        end = cand.traj[:, -1, :2]
+        lateral = ((end[:, 0] - x) * math.sin(th) - (end[:, 1] - y) * math.cos(th)) * want
+        return lateral - float(lateral.min())

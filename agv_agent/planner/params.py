@@ -36,6 +36,8 @@ class PlannerParams:
                                      #   head_on_range; None: its `weights` entry
     gap_cap: float = 1.0             # gap: passing a higher AGV by more than this is as good [m]
     gap_horizon_s: float = 4.0       # ...judged over this much of both driving on as now [s]
+    side_range: float = 4.0          # side: pass AGVs coming at us within this... [m]
+    side_room: float = 0.5           # ...where the cross-section has both radii + this a side [m]
 
     # --- where heading aims ---------------------------------------------------------------------
     heading_aim: str = "path"        # "path": carrot on the map's shortest path; "goal": bearing

@@ -96,6 +96,24 @@ def test_a_lone_agv_leaves_a_one_lane_aisle_round_its_end_without_creeping():
     assert s["efficiency"] <= 2.5, s["efficiency"]
 
 
+def test_with_the_side_critic_two_oncoming_flows_in_a_corridor_keep_right_and_pass():
+    """corridor-4-505: two AGVs each way down a 2 m corridor, two of them head-on on its
+    centre line. Without `side` they met nose to nose, the one beside one of them left it no
+    room to step aside, and it made way (efficiency 1.91); keeping right, all four pass."""
+    def corridor(weights):
+        data = CASES["corridor"][0](505)
+        if weights:
+            data.setdefault("planner", {})["weights"] = weights
+        return parse_scenario(data, "corridor-505").with_overrides(mapping="prior")
+
+    s, modes = run(corridor({"side": 0.1}))
+    assert s["success"] and s["collisions"] == [], s["collisions"]
+    assert s["efficiency"] <= 1.25, s["efficiency"]
+    assert not any("retreating" in m for m in modes.values())
+    s, modes = run(corridor(None))                      # off by default
+    assert s["efficiency"] > 1.5 and any("retreating" in m for m in modes.values())
+
+
 def test_a_lower_agv_waits_for_a_higher_one_held_up_beside_a_one_lane_door():
     """The higher of two AGVs bound through a one-lane door from opposite sides stands beside
     it while a third goes through. Read as arriving at 0.3 m/s, it came 5 s off: the lower

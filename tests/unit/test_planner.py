@@ -1042,6 +1042,53 @@ def test_the_gap_critic_counts_passing_behind_a_moving_higher_agv_as_wide():
     assert gap_case(nb_pose=crossing, nb_v=0.0)[0] < 0.1
 
 
+def side_case(nb_pose=(3.0, 0.0, math.pi), field=OPEN, nb_mode=plan_types.DRIVING):
+    """side's scores for our AGV at the origin facing +x and a neighbour `nb_pose`: samples
+    straight, turning left (w > 0) and turning right."""
+    from agv_agent.planner.multi_agv import PassingSideCritic
+    p = PlannerParams()
+    crit = PassingSideCritic(0.1, ROBOT.radius, p.side_range, p.head_on_angle_deg, p.side_room)
+    ctx = ctx_at((0.0, 0.0, 0.0), v=0.6, field=field, priority=5, agent_id="a",
+                 neighbours=[neighbour(nb_pose, v=0.6, prio=1, mode=nb_mode)])
+    v = np.array([0.6, 0.6, 0.6])
+    w = np.array([0.0, 0.4, -0.4])
+    steps = DwaCore(p, ROBOT, []).turn_steps(v, 0.1)
+    cand = Candidates(v, w, rollout(np.zeros(3), v, w, 0.1, 30, steps), 0.1, turn_steps=steps)
+    return crit.score(ctx, cand)
+
+
+def test_two_agvs_coming_at_each_other_on_one_line_both_keep_right():
+    """Whatever their precedence, each AGV passes an oncoming one on the same side, its
+    right: seen from either, the other is on its line, and both choose right, so they part."""
+    straight, left, right = side_case()
+    assert right > straight > left == pytest.approx(0.0)
+    # the other AGV's view of the same meeting: it too scores its right (w < 0) best
+    mirrored = side_case(nb_pose=(-3.0, 0.0, 0.0))
+    assert mirrored is None                    # behind us and driving away: nobody to pass
+
+
+def test_an_oncoming_agv_off_our_line_is_passed_on_the_side_away_from_it():
+    """0.5 m to our right it passes on our left: both moving right would cross their lines."""
+    straight, left, right = side_case(nb_pose=(3.0, -0.5, math.pi))
+    assert left > straight > right == pytest.approx(0.0)
+    straight, left, right = side_case(nb_pose=(3.0, 0.5, math.pi))
+    assert right > straight > left == pytest.approx(0.0)
+
+
+def test_the_side_critic_keeps_out_of_doors_lanes_and_parked_agvs():
+    """No preference where two cannot pass side by side (a 1.4 m door: pushed to one side an
+    AGV stood at its post), for a neighbour that goes our way or away from us, or one that
+    has arrived."""
+    door = plan_of([Box((1.5, 2.7), (0.2, 4.0)), Box((1.5, -2.7), (0.2, 4.0))])
+    assert side_case(field=door) is None
+    assert side_case(field=door, nb_pose=(1.0, 0.0, math.pi)) is None   # before the door
+    assert side_case(nb_pose=(3.0, 0.0, 0.0)) is None                    # same direction
+    assert side_case(nb_mode=plan_types.ARRIVED) is None
+    assert side_case(nb_pose=(5.0, 0.0, math.pi)) is None                # beyond side_range
+    assert make_planner("improved").core.critic("side") is not None
+    assert make_planner("baseline").core.critic("side") is None
+
+
 def vel_weight(field, neighbours, goal=(8.0, 0.0), params=None, kind="improved"):
     """vel's weight this cycle for our AGV at the origin facing +x, its path to `goal`."""
     from agv_agent.planner.navigation import NavigationFunction

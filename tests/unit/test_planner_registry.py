@@ -81,19 +81,21 @@ def test_the_registry_holds_every_planner_and_builds_each_by_name():
 
 
 def test_the_paper_critics_and_weights_are_the_defaults():
-    """The paper's weights, and ours for what is not the paper's: gap, and hide on open
-    floor."""
+    """The paper's weights, and ours for what is not the paper's: gap, hide on open floor,
+    and side (off unless weighted)."""
     improved = make_planner("improved")
     assert [c.name for c in improved.core.critics] == ["heading", "dist", "vel", "hide",
-                                                        "gap", "agv_reach"]
-    assert [c.scale for c in improved.core.critics] == [0.5, 0.2, 0.1, 0.2, 0.2, 0.0]
+                                                        "gap", "side", "agv_reach"]
+    assert [c.scale for c in improved.core.critics] == [0.5, 0.2, 0.1, 0.2, 0.2, 0.0, 0.0]
+    on = make_planner("improved", PlannerParams(weights={"side": 0.1}))
+    assert on.core.critic("side").scale == 0.1
     assert improved.core.critic("hide").open_scale == 0.35
     paper = make_planner("improved", PlannerParams(weights={"gap": 0.0}, hide_open_weight=None))
     assert paper.core.critic("gap").scale == 0.0 and paper.core.critic("hide").open_scale == 0.2
     baseline = make_planner("baseline")
     assert [(c.name, c.scale) for c in baseline.core.critics] == [
         ("heading", 0.5), ("dist", 0.2), ("vel", 0.1)]
-    assert set(CRITICS) == {"heading", "dist", "vel", "hide", "gap", "agv_reach"}
+    assert set(CRITICS) == {"heading", "dist", "vel", "hide", "gap", "side", "agv_reach"}
 
 
 def test_critics_and_weights_are_data_in_the_planner_table(tmp_path):
@@ -135,7 +137,7 @@ def test_a_user_planner_from_its_own_module_drives_the_agent(user_module, tmp_pa
      ["cannot import", "no_such_module_xyz", "improved, baseline, orca"]),
     ('[planner]\nkind = "math:Planner"', "planner.kind", ["no planner class 'Planner'"]),
     ('[planner]\ncritics = ["heading", "speed"]', "planner.critics[1]",
-     ["no critic 'speed'", "heading, dist, vel, hide, gap, agv_reach"]),
+     ["no critic 'speed'", "heading, dist, vel, hide, gap, side, agv_reach"]),
     ('[planner]\nkind = "baseline"\nweights = { hide = 0.3 }', "planner.weights.hide",
      ["choices: heading, dist, vel"]),
     ('[planner]\nweights = { agv_reach = 0.3 }', "planner.weights.agv_reach",
