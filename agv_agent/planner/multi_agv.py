@@ -20,7 +20,8 @@ import numpy as np
 
 from agv_agent.planner.critics import (Candidates, Critic, VelocityCritic, field_lookup,
                                        is_floor_plan)
-from agv_agent.planner.priority import PASSIVE, ahead_of, half_width, lane_half_widths
+from agv_agent.planner.priority import (PASSIVE, ahead_of, coming_at, half_width,
+                                       lane_half_widths, segment_points)
 from agv_agent.planner.types import STANDING_SPEED, NeighbourState, PlanContext
 from agv_agent.robot import RobotParams
 
@@ -491,7 +492,7 @@ class PassingSideCritic(Critic):
         super().__init__(scale)
         self.radius = radius
         self.range = range_m
-        self.cos_angle = math.cos(math.radians(angle_deg))
+        self.angle_deg = angle_deg
         self.room = room
         self.tie = tie
 
@@ -503,20 +504,18 @@ class PassingSideCritic(Critic):
         for nb in ctx.neighbours:
             dx, dy = nb.pose[0] - x, nb.pose[1] - y
             d = math.hypot(dx, dy)
-            if nb.mode in PASSIVE or not 1e-6 < d <= min(self.range, nearest):
+            if nb.mode in PASSIVE or not 1e-6 < d <= min(self.range, nearest) or \
+                    not coming_at(ctx.pose, nb.pose, self.angle_deg):
                 continue
-            cj, sj = math.cos(nb.pose[2]), math.sin(nb.pose[2])
-            if not (c * cj + s * sj < -self.cos_angle and dx * c + dy * s > 0.0
-                    and dx * cj + dy * sj < 0.0):
-                continue                     # not coming at us
-            u = np.array([dx, dy]) / d
-            line = np.array([x, y]) + np.arange(0.0, d, 0.1)[:, None] * u
-            hw = min(float(half_width(ctx.field, line, (-u[1], u[0])).min()),
-                     float(half_width(ctx.field, np.array([nb.pose[:2]]), (-sj, cj))[0]))
+            need = self.radius + nb.radius + self.room
+            line, normal = segment_points((x, y), nb.pose[:2])
+            thj = nb.pose[2]
+            if half_width(ctx.field, line, normal).min() < need or half_width(
+                    ctx.field, np.array([nb.pose[:2]]), (-math.sin(thj), math.cos(thj)))[0] < need:
+                continue
+            # the path query last: it is the dearest of the three cross-sections
             way = None if guide is None else guide.path(ctx.pose, d)
-            if way is not None and len(way) > 1:
-                hw = min(hw, float(lane_half_widths(ctx.field, way).min()))
-            if hw < self.radius + nb.radius + self.room:
+            if way is not None and len(way) > 1 and lane_half_widths(ctx.field, way).min() < need:
                 continue
             nearest = d
             right = dx * s - dy * c          # > 0: it is to our right

@@ -64,6 +64,29 @@ def half_width(field: DistanceField, pts: np.ndarray, normal, reach: float = 1.5
                       np.where(left, d[:, n::-1], 0.0).max(axis=1))
 
 
+def segment_points(p, q, step: float = 0.1):
+    """Points every `step` from p towards q (up to, not at, q) and the unit normal of the
+    segment, or None when p and q (2,) coincide."""
+    p = np.asarray(p, dtype=float)
+    q = np.asarray(q, dtype=float)
+    d = float(np.hypot(*(q - p)))
+    if d < 1e-6:
+        return None
+    u = (q - p) / d
+    return p[None, :] + np.arange(0.0, d, step)[:, None] * u[None, :], np.array([-u[1], u[0]])
+
+
+def coming_at(pose, other, angle_deg: float) -> bool:
+    """Do two AGVs at poses (x, y, theta) come at each other: headings within `angle_deg` of
+    opposite, each ahead of the other?"""
+    th, thj = float(pose[2]), float(other[2])
+    opposite = math.cos(thj - th) < -math.cos(math.radians(angle_deg))
+    to_other = math.atan2(other[1] - pose[1], other[0] - pose[0])
+    ahead = math.cos(wrap_angle(to_other - th)) > 0.0
+    i_ahead = math.cos(wrap_angle(to_other + math.pi - thj)) > 0.0
+    return opposite and ahead and i_ahead
+
+
 def lane_half_widths(field: DistanceField, path: np.ndarray) -> np.ndarray:
     """half_width at each point (M >= 2, 2) of a path, across the path's own direction there,
     taken over a few cells (grid paths zigzag)."""
@@ -168,17 +191,13 @@ class PriorityRules:
     def narrow_between(self, ctx, nb) -> bool:
         """A cross-section on the segment between us is too narrow for both side by side, and
         no wall separates us (an occupied point on the segment)."""
-        p = np.asarray(ctx.pose[:2], dtype=float)
-        q = np.asarray(nb.pose[:2], dtype=float)
-        d = float(np.hypot(*(q - p)))
-        if d < 1e-6:
+        seg = segment_points(ctx.pose[:2], nb.pose[:2])
+        if seg is None:
             return False
-        u = (q - p) / d
-        s = np.arange(0.0, d, 0.1)
-        pts = p[None, :] + s[:, None] * u[None, :]
+        pts, normal = seg
         if np.any(field_lookup(ctx.field, pts[:, 0], pts[:, 1]) <= 0.0):
             return False
-        hw = half_width(ctx.field, pts, (-u[1], u[0]))
+        hw = half_width(ctx.field, pts, normal)
         return bool(np.any(hw < self.robot.radius + nb.radius + self.p.pass_margin))
 
     def no_room_beside(self, ctx, point, heading: float, nb) -> bool:
@@ -216,13 +235,8 @@ class PriorityRules:
         d = math.hypot(nb.pose[0] - ctx.pose[0], nb.pose[1] - ctx.pose[1])
         if d > self.p.head_on_range:
             return False
-        th, thj = float(ctx.pose[2]), nb.pose[2]
-        opposite = math.cos(thj - th) < -math.cos(math.radians(self.p.head_on_angle_deg))
-        to_nb = math.atan2(nb.pose[1] - ctx.pose[1], nb.pose[0] - ctx.pose[0])
-        ahead = math.cos(wrap_angle(to_nb - th)) > 0.0
-        i_ahead = math.cos(wrap_angle(to_nb + math.pi - thj)) > 0.0
-        return opposite and ahead and i_ahead and self.narrow_between(ctx, nb) \
-            and self.lane_shared(ctx, nb, d)
+        return coming_at(ctx.pose, nb.pose, self.p.head_on_angle_deg) and \
+            self.narrow_between(ctx, nb) and self.lane_shared(ctx, nb, d)
 
     def lane_shared(self, ctx, nb, d: float) -> bool:
         """Do the two really meet in that narrow section? nb's way runs through where we stand,
