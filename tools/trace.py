@@ -5,6 +5,8 @@
   agv-fleet trace RUN_DIR --agent agv6 --json             one JSON object per line
   agv-fleet trace RUN_DIR --agent agv6 --causes           its time below full speed, by cause
   agv-fleet trace RUN_DIR --causes                        the same for every AGV, and the fleet
+  agv-fleet trace RUN_DIR --agent agv6 --from 13.6 --to 13.6 --samples dist
+                                                          one cycle's (v, w) samples, scored
 
 Each printed cycle: the pose, the mode and command, how many samples were admissible and what
 cut the others, where the heading term aimed and how old the path under that aim is (it is
@@ -19,6 +21,13 @@ its mean over the admissible samples; the heading's own loss is what the others 
 on the spot, held by other AGVs' reach, a priority rule, a critic that traded speed, ...;
 tools/slow_causes.py) and sums (1 - |v| / v_max) dt per cause: the summary's `slow_s`, split.
 Without --agent it does so for every AGV of the run, one line each, and sums the fleet's.
+
+`--samples [CRITIC]` prints under each cycle its (v, w) samples as a table: a row per turn
+rate, a column per speed; each admissible sample shows the total score (or CRITIC's term) times
+the number of admissible samples (so its mean is the weight), each cut one the letter of the
+constraint that cut it, and the sample driven is in brackets (tools/sample_grid.py). It shows
+a stalemate the pull line only hints at: beside a door post every driving sample's dist near
+0 and the turns on the spot near 5.
 
 The brain is the agent's own (`AgentBrain`, from the config the world would give it); its
 inputs are the log's sense messages for that AGV and everyone's state messages, passed through
@@ -40,7 +49,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-from agv_tools import slow_causes
+from agv_tools import sample_grid, slow_causes
 from agv_tools.mcap_log import McapLog
 
 from agv_agent.brain import AgentBrain
@@ -64,6 +73,9 @@ def add_arguments(p) -> None:
     p.add_argument("--causes", action="store_true",
                    help="instead of cycles, the seconds below full speed per cause "
                         "(tools/slow_causes.py), from --from to --to")
+    p.add_argument("--samples", nargs="?", const=sample_grid.TOTAL, metavar="CRITIC",
+                   help="under each cycle, its (v, w) samples as a table of the total score "
+                        "(or CRITIC's term, e.g. dist) and what cut the others")
 
 
 class TraceError(Exception):
@@ -134,8 +146,9 @@ def rules_state(brain: AgentBrain, t: float) -> dict:
 
 
 def trace(cfg: dict, senses: list[dict], states: dict[str, list[dict]], t_from: float,
-          t_to: float, every: float):
-    """Yield one record per printed cycle, then a final {"check": ...} record."""
+          t_to: float, every: float, samples: str | None = None):
+    """Yield one record per printed cycle, then a final {"check": ...} record; with
+    `samples` (a critic name or sample_grid.TOTAL) each record has the cycle's sample table."""
     brain = AgentBrain(cfg)
     me = cfg["agent"]["id"]
     link = LinkLayer(me, int(cfg["world"]["seed"]), v_max=float(cfg["agent"]["robot"]["v_max"]))
@@ -145,7 +158,7 @@ def trace(cfg: dict, senses: list[dict], states: dict[str, list[dict]], t_from: 
     next_print = t_from
     for sense in senses:
         tick, t = sense["tick"], sense["t"]
-        if t > t_to:
+        if t > t_to + 1e-6:          # sim times are sums of periods: 13.6 may be 13.600...01
             break
         for tx, q in states.items():        # what the lockstep runtime waits for: tick - 1
             i = fed[tx]
@@ -154,13 +167,21 @@ def trace(cfg: dict, senses: list[dict], states: dict[str, list[dict]], t_from: 
                 i += 1
             fed[tx] = i
         neighbours = link.deliver(tick, t, sense["hear"], brain.dt)
-        printed = t + 1e-9 >= next_print
+        printed = t + 1e-6 >= next_print
         out = brain.step(sense, neighbours, want_scores=printed)
         produced[tick] = (out.v, out.w)
         if printed:
             next_print = t + every
             pose = out.state["pose"]
+            table = {}
+            if samples is not None:
+                try:
+                    table["samples"] = sample_grid.grid(out.plan, samples) \
+                        if "plan_ms" in out.state else None
+                except KeyError as exc:
+                    raise TraceError(exc.args[0]) from None
             yield {
+                **table,
                 **cycle_fields(brain, out, t),
                 "tick": tick, "pose": [round(x, 3) for x in pose], "w": round(out.w, 3),
                 "rules": rules_state(brain, t),
@@ -268,6 +289,8 @@ def _line(r: dict) -> str:
         lines.append("           heard: " + "  ".join(
             f"{n['id']} p{n['priority']} {n['mode']} {n['distance_m']} m, {n['age_s']} s old"
             + (" (ignored)" if n["ignored"] else "") for n in r["neighbours"]))
+    if r.get("samples"):
+        lines += sample_grid.lines(r["samples"])
     return "\n".join(lines)
 
 
@@ -325,10 +348,11 @@ def _trace_one(args, agent: str):
                                                     args.scenario, args.ns)
     produced, cycles = {}, []
     every = 0.0 if args.causes else args.every     # the causes need every cycle's choice
-    for r in trace(cfg, senses, states, args.t_from, args.t_to, every):
+    for r in trace(cfg, senses, states, args.t_from, args.t_to, every,
+                   None if args.causes else getattr(args, "samples", None)):
         if "check" in r:
             produced = r["check"]
-        elif r["t"] + 1e-9 < args.t_from:
+        elif r["t"] + 1e-6 < args.t_from:
             continue
         elif args.causes:
             cycles.append(r)

@@ -53,10 +53,13 @@ class DwaCore:
             c.prepare(ctx, cand)
         illegal = np.zeros(v.shape, dtype=bool)
         rejected: dict[str, int] = {}
+        cuts = {} if ctx.want_scores else None
         for c in self.critics:
             for name, mask in c.illegal(ctx, cand).items():
                 rejected[name] = rejected.get(name, 0) + int(np.count_nonzero(mask))
                 illegal |= mask
+                if cuts is not None:
+                    cuts[name] = cuts[name] | mask if name in cuts else np.asarray(mask, bool)
         ok = ~illegal
         total = np.zeros(v.shape)
         raw = {} if ctx.want_scores else None
@@ -107,7 +110,7 @@ class DwaCore:
         plan = plan_types.Plan(v=cmd_v, w=cmd_w, trajectory=path, vd=vd, n_samples=int(v.size),
                       n_admissible=n_ok, rejected=rejected, scores=raw,
                       samples=np.stack([v, w], axis=1) if raw is not None else None,
-                      choice=choice)
+                      choice=choice, cuts=cuts)
         return plan, found
 
     def critic(self, name: str) -> Critic | None:

@@ -94,4 +94,6 @@ class Plan:
     scores: dict[str, np.ndarray] | None = None              # critic name -> raw per sample
     samples: np.ndarray | None = None                        # (S, 2) (v, w), with scores
     choice: Choice | None = None                             # how it was picked, with scores
+    cuts: dict[str, np.ndarray] | None = None  # constraint name -> (S,) samples it cut, with
+                                               #   scores (even when none was admissible)
     rank: tuple[int, str] | None = None       # the (priority, id) it acts with, when inherited

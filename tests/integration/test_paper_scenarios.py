@@ -3,6 +3,7 @@ processes: the single-lane corridor and crossroad end with success and no collis
 does the random field of figure 3. `agv-fleet trace` re-runs an AGV of the corridor run from
 the log and reproduces its commands exactly."""
 import json
+import re
 
 import pytest
 from fleet import run, run_fleet
@@ -77,3 +78,30 @@ def test_trace_causes_account_for_the_agvs_slow_time(corridor):
     assert p.returncode == 0, p.stderr
     lines = p.stdout.splitlines()
     assert [ln.split(":")[0] for ln in lines] == ["agv1", "agv2", "fleet"], lines
+
+
+def test_trace_samples_show_each_cycles_table_of_scores_and_cuts(corridor):
+    out, _ = corridor
+    p = run("trace", str(out), "--agent", "agv2", "--json", "--from", "4", "--to", "8",
+            "--every", "1", "--samples", "dist")
+    assert p.returncode == 0, p.stderr
+    *cycles, last = [json.loads(line) for line in p.stdout.splitlines()]
+    assert last["check"]["first_divergence_tick"] is None      # asking for it changes nothing
+    tables = [c["samples"] for c in cycles if c["samples"] is not None]
+    assert tables and all(c["planned"] for c in cycles if c["samples"] is not None)
+    for c, g in ((c, c["samples"]) for c in cycles if c["samples"] is not None):
+        n = c["admissible"][1]
+        assert len(g["v"]) == len(g["w"]) == len(g["cut"]) == n and g["critic"] == "dist"
+        # what the cycle line counts as cut is what the table says cut each sample
+        assert sum(x is not None for x in g["cut"]) == n - c["admissible"][0]
+        assert {x for x in g["cut"] if x is not None} <= set(c["cut"])
+    # a cycle the DWA chose a sample in (turning on the spot is a rule's, without samples)
+    t = str(next(c["t"] for c in cycles if c["samples"] and c["samples"]["chosen"] is not None))
+    text = run("trace", str(out), "--agent", "agv2", "--from", t, "--to", t, "--samples")
+    assert text.returncode == 0, text.stderr
+    assert "w \\ v" in text.stdout and "the total score x" in text.stdout
+    rows = [ln for ln in text.stdout.splitlines() if re.match(r"\s+[+-]\d+\.\d\d ", ln)]
+    assert sum("[" in ln for ln in rows) == 1 and "(by " in text.stdout   # the one driven
+    bad = run("trace", str(out), "--agent", "agv2", "--from", t, "--to", t,
+              "--samples", "nope")
+    assert bad.returncode == 2 and "no critic 'nope'" in bad.stderr and "heading" in bad.stderr

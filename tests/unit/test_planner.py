@@ -110,6 +110,9 @@ def test_a_plan_asked_for_scores_records_the_terms_that_picked_it():
     # each term is the weight over the critic's sum on the admissible samples (eq 13)
     v, w = plan.samples[:, 0], plan.samples[:, 1]
     assert choice.terms["left"] == pytest.approx(0.7 * (w + 2.0) / (w + 2.0)[ok].sum())
+    # and which constraint cut which sample (`agv-fleet trace --samples`)
+    assert set(plan.cuts) == {"left"} and plan.cuts["left"].tolist() == (~ok).tolist()
+    assert core.evaluate(ctx_at([0, 0, 0], v=0.5))[0].cuts is None    # not asked: not kept
     total = choice.terms["fast"] + choice.terms["left"]
     assert choice.index == int(np.argmax(np.where(ok, total, -np.inf)))
     assert (plan.v, plan.w) == (v[choice.index], w[choice.index])
