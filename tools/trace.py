@@ -78,6 +78,11 @@ def add_arguments(p) -> None:
                         "(or CRITIC's term, e.g. dist) and what cut the others")
 
 
+# sim times are sums of control periods (13.6 may be 13.600000000000001): the window's ends
+# and the print times are compared this loosely [s]
+TIME_TOL = 1e-6
+
+
 class TraceError(Exception):
     """What stops a trace, said so the user knows what to do."""
 
@@ -158,7 +163,7 @@ def trace(cfg: dict, senses: list[dict], states: dict[str, list[dict]], t_from: 
     next_print = t_from
     for sense in senses:
         tick, t = sense["tick"], sense["t"]
-        if t > t_to + 1e-6:          # sim times are sums of periods: 13.6 may be 13.600...01
+        if t > t_to + TIME_TOL:
             break
         for tx, q in states.items():        # what the lockstep runtime waits for: tick - 1
             i = fed[tx]
@@ -167,7 +172,7 @@ def trace(cfg: dict, senses: list[dict], states: dict[str, list[dict]], t_from: 
                 i += 1
             fed[tx] = i
         neighbours = link.deliver(tick, t, sense["hear"], brain.dt)
-        printed = t + 1e-6 >= next_print
+        printed = t + TIME_TOL >= next_print
         out = brain.step(sense, neighbours, want_scores=printed)
         produced[tick] = (out.v, out.w)
         if printed:
@@ -349,10 +354,10 @@ def _trace_one(args, agent: str):
     produced, cycles = {}, []
     every = 0.0 if args.causes else args.every     # the causes need every cycle's choice
     for r in trace(cfg, senses, states, args.t_from, args.t_to, every,
-                   None if args.causes else getattr(args, "samples", None)):
+                   None if args.causes else args.samples):
         if "check" in r:
             produced = r["check"]
-        elif r["t"] + 1e-6 < args.t_from:
+        elif r["t"] + TIME_TOL < args.t_from:
             continue
         elif args.causes:
             cycles.append(r)
