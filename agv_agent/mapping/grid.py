@@ -60,3 +60,18 @@ class DistanceField:
         out = np.zeros(np.shape(row), dtype=np.float32)
         out[inside] = self.dist[row[inside], col[inside]]
         return out
+
+    def occupied_on_segment(self, p, q) -> bool:
+        """Does the segment from p to q (world (x, y)) pass through an occupied cell? Walked
+        as a 4-connected line of cells, which no 8-connected chain of occupied cells lets
+        through: a wall the camera maps as a line one cell thick reads 0 only at its cells'
+        centres, and samples of the field a few centimetres apart stepped over it."""
+        h, w = self.occupied.shape
+        r, c = self.cell_of(np.array([p[0], q[0]]), np.array([p[1], q[1]]))
+        r, c = np.clip(r, 0, h - 1), np.clip(c, 0, w - 1)
+        r0, c0 = int(r.min()), int(c.min())
+        mask = np.zeros((int(r.max()) - r0 + 1, int(c.max()) - c0 + 1), dtype=np.uint8)
+        cv2.line(mask, (int(c[0]) - c0, int(r[0]) - r0), (int(c[1]) - c0, int(r[1]) - r0), 1,
+                 1, cv2.LINE_4)
+        patch = self.occupied[r0:r0 + mask.shape[0], c0:c0 + mask.shape[1]]
+        return bool(np.any(patch & mask.astype(bool)))

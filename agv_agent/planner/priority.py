@@ -190,12 +190,13 @@ class PriorityRules:
 
     def narrow_between(self, ctx, nb) -> bool:
         """A cross-section on the segment between us is too narrow for both side by side, and
-        no wall separates us (an occupied point on the segment)."""
+        no wall separates us (an occupied point or cell on the segment)."""
         seg = segment_points(ctx.pose[:2], nb.pose[:2])
         if seg is None:
             return False
         pts, normal = seg
-        if np.any(field_lookup(ctx.field, pts[:, 0], pts[:, 1]) <= 0.0):
+        if np.any(field_lookup(ctx.field, pts[:, 0], pts[:, 1]) <= 0.0) or \
+                ctx.field.occupied_on_segment(ctx.pose[:2], nb.pose[:2]):
             return False
         hw = half_width(ctx.field, pts, normal)
         return bool(np.any(hw < self.robot.radius + nb.radius + self.p.pass_margin))

@@ -286,6 +286,18 @@ def test_windowed_field_update_equals_a_full_rebuild():
     assert full.occupied.sum() > 50 and (full.dist > 1.0).any()
 
 
+def test_a_segment_across_a_wall_one_cell_thick_meets_it_wherever_it_crosses():
+    # a diagonal wall as the camera maps it: an 8-connected chain of single cells, through
+    # whose touching corners the field's samples (0 only at cell centres) slip
+    occ = np.zeros((40, 40), bool)
+    occ[np.arange(40), np.arange(40)] = True
+    f = DistanceField.from_occupancy(occ, (0.0, 0.0), 0.05)
+    assert f.occupied_on_segment((1.5, 0.5), (0.5, 1.5))         # across the chain
+    assert f.occupied_on_segment((0.52, 0.48), (0.48, 0.52))     # through a touching corner
+    assert not f.occupied_on_segment((0.6, 0.2), (1.8, 1.4))     # beside it, parallel
+    assert not f.occupied_on_segment((0.3, 0.1), (0.3, 0.1))     # one free point
+
+
 def test_unknown_policy_occupied_blocks_unseen_ground_only():
     cam = DepthCamera(CameraParams(dropout=0.0))
     mapper = CameraMapper(MapParams(unknown_policy="occupied"), BOUNDS)

@@ -330,6 +330,26 @@ def test_head_on_in_single_lane_lower_retreats_higher_continues():
         != plan_types.RETREATING
 
 
+def test_a_wall_the_camera_maps_one_cell_thick_parts_agvs_as_the_floor_plan_does():
+    """Two AGVs on either side of a wall with a one-lane door below them, each bound through
+    it: the wall between them means they do not meet head-on in a lane (on the floor plan the
+    straight line between them runs into solid wall). A camera sees the wall's face, one cell
+    thick, and the field's samples every 10 cm stepped over it: the lower AGV backed off from
+    a door it was nowhere near for 12 s (doorway-4-4, camera maps)."""
+    res, n = 0.05, 200
+    ys = -5.0 + (np.arange(n) + 0.5) * res
+    occ = np.zeros((n, n), bool)
+    occ[np.abs(ys) > 0.45, n // 2] = True                  # the cells x in [0, 0.05)
+    seen = DistanceField.from_occupancy(occ, (-5.0, -5.0), res)
+    plan = field_of([Box((0.025, 2.725), (0.05, 4.55)), Box((0.025, -2.725), (0.05, 4.55))],
+                    bounds=Bounds(-5, -5, 5, 5))
+    for fld in (plan, seen):
+        me = ctx_at((2.35, 1.61, math.pi), v=0.6, goal=(-2.7, 1.99), field=fld, agent_id="low",
+                    priority=1, neighbours=[neighbour((-2.32, 2.30, 0.0), v=0.6, prio=2,
+                                                      nid="high", goal=(2.69, 1.62))])
+        assert PriorityRules(PlannerParams(), ROBOT).decide(me).mode != plan_types.RETREATING
+
+
 def lane_with_a_bay():
     """A 1 m lane along x (one AGV wide for r = 0.2: another cannot squeeze past it) with a
     1 m bay off its north side at x 1.2-2.2."""
