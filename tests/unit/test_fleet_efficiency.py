@@ -83,6 +83,19 @@ def test_two_agvs_meet_at_a_one_lane_crossroad_on_their_own_camera_maps():
     assert s["efficiency"] <= 3.5, s["efficiency"]
 
 
+def test_agvs_either_side_of_a_wall_their_cameras_map_do_not_give_way_across_it():
+    """Four AGVs cross a wall through a door wide enough for two, on their own camera maps
+    (crossings doorway seed 4). The cameras map the wall by its seen face, one cell thick;
+    read through it, the lowest AGV took the two for head-on in a lane, backed off 2 m short
+    of the door and stood 12 s while the higher one drove through beyond the wall (2.41)."""
+    sc = parse_scenario(CASES["doorway"][0](4), "doorway-4").with_overrides(mapping="camera")
+    s, modes = run(sc)
+    assert s["success"] and s["collisions"] == [], s["collisions"]
+    assert s["efficiency"] <= 2.0, s["efficiency"]
+    assert not any({"retreating", "yielding"} & set(m) for m in modes.values()), \
+        {i: sorted(set(m)) for i, m in modes.items()}
+
+
 def test_a_lone_agv_leaves_a_one_lane_aisle_round_its_end_without_creeping():
     """Off the aisle's centre line, with its goal just round the aisle's end: judged a metre
     on, the heading pointed round the corner already, the AGV turned early into the inner
