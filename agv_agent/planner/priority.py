@@ -64,6 +64,19 @@ def half_width(field: DistanceField, pts: np.ndarray, normal, reach: float = 1.5
                       np.where(left, d[:, n::-1], 0.0).max(axis=1))
 
 
+def wall_normal(field: DistanceField, p, min_slope: float = 0.7):
+    """The direction straight away from the nearest wall at p (the field's gradient), or None
+    near a lane's centre line, where the walls either side pull equally and the gradient says
+    nothing. A cross-section along it runs across the lane the point is in, whichever way a
+    path through the point goes."""
+    h = field.resolution
+    x, y = float(p[0]), float(p[1])
+    d = field_lookup(field, np.array([x + h, x - h, x, x]), np.array([y, y, y + h, y - h]))
+    g = np.array([d[0] - d[1], d[2] - d[3]]) / (2.0 * h)
+    n = float(np.hypot(*g))
+    return None if n < min_slope else g / n
+
+
 def segment_points(p, q, step: float = 0.1):
     """Points every `step` from p towards q (up to, not at, q) and the unit normal of the
     segment, or None when p and q (2,) coincide."""
@@ -205,9 +218,13 @@ class PriorityRules:
         """Is the free cross-section through `point`, across `heading`, too narrow for this
         AGV and nb side by side? Where it is wide enough they pass each other; the rules are
         for the places where they cannot (the paper's "terrain limits" the avoidance)."""
-        normal = (-math.sin(heading), math.cos(heading))
-        hw = half_width(ctx.field, np.asarray(point, dtype=float)[None, :2], normal)[0]
-        return bool(hw < self.robot.radius + nb.radius + self.p.pass_margin)
+        p = np.asarray(point, dtype=float)[None, :2]
+        normals = [(-math.sin(heading), math.cos(heading))]
+        across = wall_normal(ctx.field, p[0])
+        if across is not None:
+            normals.append(across)
+        need = self.robot.radius + nb.radius + self.p.pass_margin
+        return all(half_width(ctx.field, p, n)[0] < need for n in normals)
 
     def room_to_pass(self, ctx, nb) -> bool:
         """Could nb squeeze past us where we stand, on one side or the other (the free

@@ -350,6 +350,26 @@ def test_a_wall_the_camera_maps_one_cell_thick_parts_agvs_as_the_floor_plan_does
         assert PriorityRules(PlannerParams(), ROBOT).decide(me).mode != plan_types.RETREATING
 
 
+def test_a_lane_change_in_a_wide_corridor_is_no_narrow_arm():
+    """The crossing rule's arms are measured across the lane a point is in, not only across
+    the path: where a path crosses a 2 m corridor sideways (a lane change), the section
+    across the path runs along the corridor 0.45 m from a wall and read too narrow, and a
+    lower AGV stopped for a higher one it had all the room to pass (corridor-4-2 on camera
+    maps). In a one-lane aisle every way across still reads narrow."""
+    rules = PriorityRules(PlannerParams(), ROBOT)
+    wide = field_of([Box((0.0, 2.0), (8.0, 2.0)), Box((0.0, -2.0), (8.0, 2.0))],
+                    bounds=Bounds(-5, -5, 5, 5))                    # free for |y| < 1
+    lane = field_of([Box((0.0, 0.95), (8.0, 1.0)), Box((0.0, -0.95), (8.0, 1.0))],
+                    bounds=Bounds(-5, -5, 5, 5))                    # free for |y| < 0.45
+    other = neighbour((3.0, 0.0, math.pi))
+    ctx = ctx_at((0.0, 0.5, -math.pi / 2), field=wide)
+    assert not rules.no_room_beside(ctx, (1.5, 0.55), -math.pi / 2, other)
+    assert not rules.no_room_beside(ctx, (1.5, 0.0), 0.0, other)
+    for point, heading in (((1.5, 0.0), 0.0), ((1.5, 0.2), -math.pi / 2),
+                           ((1.5, 0.1), -math.pi / 4)):
+        assert rules.no_room_beside(ctx_at((0.0, 0.0, 0.0), field=lane), point, heading, other)
+
+
 def lane_with_a_bay():
     """A 1 m lane along x (one AGV wide for r = 0.2: another cannot squeeze past it) with a
     1 m bay off its north side at x 1.2-2.2."""
