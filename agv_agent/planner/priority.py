@@ -215,16 +215,17 @@ class PriorityRules:
         return bool(np.any(hw < self.robot.radius + nb.radius + self.p.pass_margin))
 
     def no_room_beside(self, ctx, point, heading: float, nb) -> bool:
-        """Is the free cross-section through `point`, across `heading`, too narrow for this
-        AGV and nb side by side? Where it is wide enough they pass each other; the rules are
-        for the places where they cannot (the paper's "terrain limits" the avoidance)."""
-        p = np.asarray(point, dtype=float)[None, :2]
+        """Is the free cross-section through `point` too narrow for this AGV and nb side by
+        side, both across `heading` and straight away from the nearest wall (wall_normal)?
+        Where it is wide enough they pass each other; the rules are for the places where they
+        cannot (the paper's "terrain limits" the avoidance)."""
         normals = [(-math.sin(heading), math.cos(heading))]
-        across = wall_normal(ctx.field, p[0])
+        across = wall_normal(ctx.field, point)
         if across is not None:
             normals.append(across)
-        need = self.robot.radius + nb.radius + self.p.pass_margin
-        return all(half_width(ctx.field, p, n)[0] < need for n in normals)
+        pts = np.repeat(np.asarray(point, dtype=float)[None, :2], len(normals), axis=0)
+        hw = half_width(ctx.field, pts, np.array(normals))
+        return bool(np.all(hw < self.robot.radius + nb.radius + self.p.pass_margin))
 
     def room_to_pass(self, ctx, nb) -> bool:
         """Could nb squeeze past us where we stand, on one side or the other (the free
